@@ -1,0 +1,38 @@
+"""Datasets: the embedded synthetic indoor video generator and readers for real layouts.
+
+Public names are imported lazily, so ``from plnet_plugin.data import SyntheticScene`` does not
+import the readers and vice versa.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS: dict[str, str] = {
+    "SyntheticScene": "plnet_plugin.data.synthetic",
+    "write_synthetic_dataset": "plnet_plugin.data.synthetic",
+    "SequenceDataset": "plnet_plugin.data.sequence",
+    "SyntheticIndoor": "plnet_plugin.data.sequence",
+    "NYUDepthV2Train": "plnet_plugin.data.nyu_train",
+    "FolderVideo": "plnet_plugin.data.folder",
+    "NYUDepthV2Test": "plnet_plugin.data.nyu_test",
+    "NYUDepthV2Mat": "plnet_plugin.data.nyu_test",
+    "ScanNetDepthTest": "plnet_plugin.data.scannet",
+    "ScanNetPoseTest": "plnet_plugin.data.scannet",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    try:
+        module_name = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'plnet_plugin.data' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module_name), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__
