@@ -1,0 +1,206 @@
+"""PLNet's planar-coefficient depth head and a helper that puts it on any decoder."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import torch
+from torch import nn
+
+from plnet_plugin.geometry import coefficients_to_disparity, coefficients_to_normals
+from plnet_plugin.validation import check_same_grid, check_tensor
+
+#: the reference code's guard in depth = 1 / (disp + eps)
+DISPARITY_EPS = 1e-7
+
+
+class PlanarHead(nn.Module):
+    """Predict local plane coefficients and convert them to depth (Sec. 3.2, Eq. 6 and 8).
+
+    One 3x3 reflection-padded convolution maps decoder features to three channels c~ with no
+    activation (as in the paper); :func:`~plnet_plugin.geometry.coefficients_to_disparity` turns
+    them into coefficients c and inverse depth c . p.
+
+    Depth bounds: with ``min_depth`` and ``max_depth`` both None (default, the paper's code) the
+    depth is ``1 / (disp + 1e-7)``, unbounded. With both given, the inverse depth is mapped smoothly
+    and monotonically into [1/max_depth, 1/min_depth]:
+    ``d' = a + (b - a) tanh(disp / (b - a))`` with a = 1/max_depth, b = 1/min_depth, and depth
+    = 1/d'. Near a, d' ~ a + disp, so the map only shifts inverse depth by 1/max_depth until it
+    saturates; planes are then planar only up to that shift.
+
+    Args:
+        in_channels: channels C of the decoder features.
+        modulation: apply the angle-halving modulation (Eq. 8); False gives ReLU(c~ . p).
+        min_depth: lower depth bound in metres, or None.
+        max_depth: upper depth bound in metres, or None.
+
+    Shape:
+        - features: (B, C, H, W) float.
+        - rays: (B, 3, H, W) or (1, 3, H, W) from :func:`~plnet_plugin.geometry.pixel_rays` at the same (H, W).
+        - output: dict with ``"raw"`` (c~), ``"coeff"`` (modulated c), ``"normal"`` (unit, -c/|c|),
+          each (B, 3, H, W), and ``"disp"`` (inverse depth used for ``depth``) and ``"depth"``,
+          each (B, 1, H, W).
+
+    Example:
+        >>> import plnet_plugin as pp
+        >>> head = PlanarHead(in_channels=16)
+        >>> rays = pp.pixel_rays(torch.tensor([[20.0, 0, 8], [0, 20.0, 6], [0, 0, 1]]), 12, 16)
+        >>> out = head(torch.randn(1, 16, 12, 16), rays)
+        >>> sorted(out), out["depth"].shape
+        (['coeff', 'depth', 'disp', 'normal', 'raw'], torch.Size([1, 1, 12, 16]))
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        modulation: bool = True,
+        min_depth: float | None = None,
+        max_depth: float | None = None,
+    ) -> None:
+        super().__init__()
+        if int(in_channels) < 1:
+            raise ValueError(f"in_channels must be positive, got {in_channels}")
+        if (min_depth is None) != (max_depth is None):
+            raise ValueError(f"give both min_depth and max_depth or neither, got {min_depth}, {max_depth}")
+        if min_depth is not None and not 0 < min_depth < max_depth:
+            raise ValueError(f"need 0 < min_depth < max_depth, got {min_depth}, {max_depth}")
+        self.modulation = modulation
+        self.min_depth = min_depth
+        self.max_depth = max_depth
+        self.conv = nn.Sequential(nn.ReflectionPad2d(1), nn.Conv2d(int(in_channels), 3, kernel_size=3))
+
+    def bound_disparity(self, disp: torch.Tensor) -> torch.Tensor:
+        """Map inverse depth into [1/max_depth, 1/min_depth] when bounds are set (see class doc)."""
+        if self.min_depth is None:
+            return disp
+        low, high = 1.0 / self.max_depth, 1.0 / self.min_depth
+        return low + (high - low) * torch.tanh(disp / (high - low))
+
+    def forward(self, features: torch.Tensor, rays: torch.Tensor) -> dict[str, torch.Tensor]:
+        check_tensor(features, "features", 4)
+        check_tensor(rays, "rays", 4, channels=3)
+        check_same_grid(features, "features", rays, "rays", broadcast_batch=True)
+        raw = self.conv(features)
+        coeff, disp = coefficients_to_disparity(raw, rays.to(raw.dtype), modulation=self.modulation)
+        disp = self.bound_disparity(disp)
+        return {
+            "raw": raw,
+            "coeff": coeff,
+            "normal": coefficients_to_normals(coeff),
+            "disp": disp,
+            "depth": 1.0 / (disp + DISPARITY_EPS),
+        }
+
+
+def rays_at(rays: Mapping[int, torch.Tensor] | torch.Tensor, scale: int, height: int, width: int) -> torch.Tensor:
+    """Rays for a feature map of (height, width) at ``scale``.
+
+    ``rays`` is either a dict {scale: (B, 3, H_s, W_s)} or the full-resolution rays (B, 3, H, W). In
+    the second case the feature map must divide the image evenly, (H, W) = f (height, width); the
+    rays of the intrinsics scaled by 1/f at integer pixels are then exactly ``rays[..., ::f, ::f]``.
+    """
+    if isinstance(rays, Mapping):
+        if scale not in rays:
+            raise ValueError(f"rays has no entry for scale {scale}; got scales {sorted(rays)}")
+        found = rays[scale]
+    else:
+        check_tensor(rays, "rays", 4, channels=3)
+        full_h, full_w = rays.shape[-2:]
+        factor = full_h // height
+        if factor < 1 or full_h != factor * height or full_w != factor * width:
+            raise ValueError(
+                f"feature map {height}x{width} at scale {scale} does not divide rays {full_h}x{full_w}; "
+                "pass rays as a dict {scale: rays} built with pixel_rays at each resolution"
+            )
+        found = rays[..., ::factor, ::factor]
+    if found.shape[-2:] != (height, width):
+        raise ValueError(f"rays for scale {scale} have shape {tuple(found.shape)}, features are {height}x{width}")
+    return found
+
+
+class PlanarDepthNet(nn.Module):
+    """An existing depth network with :class:`PlanarHead` on some of its decoder layers.
+
+    Built by :func:`wrap_depth_net`; see there.
+    """
+
+    def __init__(self, net: nn.Module, heads: Mapping[int, PlanarHead], feature_modules: Mapping[int, str]) -> None:
+        super().__init__()
+        self.net = net
+        self.heads = nn.ModuleDict({str(s): h for s, h in heads.items()})
+        self.feature_modules = dict(feature_modules)
+        self._features: dict[int, torch.Tensor] = {}
+        modules = dict(net.named_modules())
+        for scale, name in self.feature_modules.items():
+            if name not in modules:
+                raise ValueError(f"feature_modules[{scale}] = {name!r} is not a module of the network")
+            modules[name].register_forward_hook(self._capture(scale))
+
+    def _capture(self, scale: int):
+        def hook(module, inputs, output):
+            self._features[scale] = output
+
+        return hook
+
+    def forward(self, image: torch.Tensor, rays: Mapping[int, torch.Tensor] | torch.Tensor) -> dict:
+        self._features = {}
+        self.net(image)
+        features, self._features = self._features, {}
+        missing = set(self.feature_modules) - set(features)
+        if missing:
+            raise RuntimeError(f"the network's forward did not run the feature modules of scales {sorted(missing)}")
+        outputs = {}
+        for scale, feat in features.items():
+            if not isinstance(feat, torch.Tensor) or feat.ndim != 4:
+                raise RuntimeError(f"module {self.feature_modules[scale]!r} must output a (B, C, H, W) tensor")
+            outputs[scale] = self.heads[str(scale)](feat, rays_at(rays, scale, *feat.shape[-2:]))
+        return outputs
+
+
+def wrap_depth_net(
+    net: nn.Module,
+    feature_modules: Mapping[int, str],
+    in_channels: int | Mapping[int, int],
+    modulation: bool = True,
+    min_depth: float | None = None,
+    max_depth: float | None = None,
+) -> PlanarDepthNet:
+    """Attach :class:`PlanarHead` to named feature layers of an existing depth network.
+
+    Forward hooks capture the outputs of the modules named in ``feature_modules`` (dotted names
+    from ``net.named_modules()``); each feeds a new PlanarHead. The original network's own output is
+    not used; gradients of the heads flow into ``net``.
+
+    Args:
+        net: any module whose ``forward(image)`` runs the named layers.
+        feature_modules: {scale: dotted module name}, e.g. ``{0: "decoder.upconv_0_1"}``.
+        in_channels: channels of those layers' outputs, one int for all or {scale: C}.
+        modulation, min_depth, max_depth: passed to each :class:`PlanarHead`.
+
+    Returns:
+        A :class:`PlanarDepthNet` whose ``forward(image, rays)`` returns
+        {scale: PlanarHead output dict}; ``rays`` is a dict {scale: (B, 3, H_s, W_s)} or the
+        full-resolution rays (B, 3, H, W) when each feature map divides the image evenly.
+
+    Example:
+        >>> import plnet_plugin as pp
+        >>> net = nn.Sequential(nn.Conv2d(3, 8, 3, padding=1), nn.ELU(), nn.Conv2d(8, 1, 1))
+        >>> wrapped = wrap_depth_net(net, {0: "1"}, in_channels=8)
+        >>> rays = pp.pixel_rays(torch.tensor([[10.0, 0, 4], [0, 10.0, 3], [0, 0, 1]]), 6, 8)
+        >>> wrapped(torch.rand(2, 3, 6, 8), rays)[0]["depth"].shape
+        torch.Size([2, 1, 6, 8])
+    """
+    if not feature_modules:
+        raise ValueError("feature_modules must name at least one layer, e.g. {0: 'decoder.conv0'}")
+    if isinstance(in_channels, Mapping):
+        missing = set(feature_modules) - set(in_channels)
+        if missing:
+            raise ValueError(f"in_channels has no entry for scales {sorted(missing)}")
+        channels = dict(in_channels)
+    else:
+        channels = {scale: int(in_channels) for scale in feature_modules}
+    heads = {
+        scale: PlanarHead(channels[scale], modulation=modulation, min_depth=min_depth, max_depth=max_depth)
+        for scale in feature_modules
+    }
+    return PlanarDepthNet(net, heads, feature_modules)

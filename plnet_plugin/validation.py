@@ -1,0 +1,65 @@
+"""Argument checks shared by the public functions.
+
+Every check raises :class:`ValueError` naming the argument, what it got and what was expected, so a
+wrong call fails at its entry point instead of deep inside a broadcast.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def check_tensor(x, name: str, ndim: int, channels: int | None = None, floating: bool = True) -> None:
+    """Check that ``x`` is a tensor of rank ``ndim`` (with ``channels`` at dim 1 when given)."""
+    if not isinstance(x, torch.Tensor):
+        raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
+    if x.ndim != ndim:
+        raise ValueError(f"{name} must have {ndim} dimensions, got shape {tuple(x.shape)}")
+    if channels is not None and x.shape[1] != channels:
+        raise ValueError(f"{name} must have {channels} channels at dim 1, got shape {tuple(x.shape)}")
+    if floating and not x.is_floating_point():
+        raise ValueError(f"{name} must be a floating-point tensor, got dtype {x.dtype}")
+
+
+def check_finite(x: torch.Tensor, name: str) -> None:
+    """Check that ``x`` holds no NaN or infinity."""
+    if not torch.isfinite(x).all():
+        raise ValueError(f"{name} contains NaN or infinite values")
+
+
+def check_labels(labels, name: str = "labels") -> None:
+    """Check an integer label map batch of shape (B, H, W)."""
+    if not isinstance(labels, torch.Tensor):
+        raise ValueError(f"{name} must be a torch.Tensor, got {type(labels).__name__}")
+    if labels.ndim != 3:
+        raise ValueError(f"{name} must have shape (B, H, W), got shape {tuple(labels.shape)}")
+    if labels.is_floating_point() or labels.is_complex() or labels.dtype == torch.bool:
+        raise ValueError(f"{name} must be an integer tensor of instance ids, got dtype {labels.dtype}")
+
+
+def check_same_grid(
+    a: torch.Tensor, name_a: str, b: torch.Tensor, name_b: str, broadcast_batch: bool = False
+) -> None:
+    """Check that two tensors share batch size and the trailing (H, W).
+
+    With ``broadcast_batch``, ``b`` may also have batch size 1 (e.g. rays shared by a batch).
+    """
+    batch_ok = a.shape[0] == b.shape[0] or (broadcast_batch and b.shape[0] == 1)
+    if not batch_ok or a.shape[-2:] != b.shape[-2:]:
+        extra = " (or batch size 1)" if broadcast_batch else ""
+        raise ValueError(
+            f"{name_a} {tuple(a.shape)} and {name_b} {tuple(b.shape)} must share batch size{extra} and (H, W)"
+        )
+
+
+def check_intrinsics(K, name: str = "K") -> torch.Tensor:
+    """Check intrinsics of shape (B, 3, 3) or (3, 3); return them as (B, 3, 3)."""
+    if not isinstance(K, torch.Tensor):
+        raise ValueError(f"{name} must be a torch.Tensor, got {type(K).__name__}")
+    if K.ndim == 2:
+        K = K.unsqueeze(0)
+    if K.ndim != 3 or K.shape[-2:] != (3, 3):
+        raise ValueError(f"{name} must have shape (B, 3, 3) or (3, 3), got shape {tuple(K.shape)}")
+    if not K.is_floating_point():
+        raise ValueError(f"{name} must be a floating-point tensor, got dtype {K.dtype}")
+    return K
