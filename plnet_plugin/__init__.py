@@ -27,9 +27,8 @@ _EXPORTS: dict[str, str] = {
     "wrap_depth_net": "plnet_plugin.head",
     # keyset sampling
     "sample_point_sets": "plnet_plugin.sampling",
-    "InstanceIndex": "plnet_plugin.sampling",
-    "build_instance_index": "plnet_plugin.sampling",
-    "sample_from_index": "plnet_plugin.sampling",
+    "instance_index": "plnet_plugin.sampling",
+    "allocate_sets": "plnet_plugin.sampling",
     # losses
     "planar_smoothness": "plnet_plugin.losses.smoothness",
     "PlanarSmoothness": "plnet_plugin.losses.smoothness",

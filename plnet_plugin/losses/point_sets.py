@@ -1,0 +1,66 @@
+"""Shared machinery of the keyset losses: gather sampled point sets and average a residual."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+
+from plnet_plugin.sampling import sample_point_sets
+from plnet_plugin.validation import check_finite, check_labels, check_same_grid, check_tensor
+
+Keysets = tuple[torch.Tensor, torch.Tensor]
+
+
+def normalize_by_mean_depth(points: torch.Tensor) -> torch.Tensor:
+    """Divide camera points (B, 3, H, W) by each image's mean depth (mean of z), not detached."""
+    return points / points[:, 2:3].mean(dim=(2, 3), keepdim=True).clamp_min(1e-7)
+
+
+def gather_sets(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """Points (B, 3, H, W) at flat pixel indices (B, S, k) -> (B, S, k, 3)."""
+    batch, sets, size = idx.shape
+    flat = points.flatten(2)
+    picked = flat.gather(2, idx.reshape(batch, 1, sets * size).expand(-1, 3, -1))
+    return picked.view(batch, 3, sets, size).permute(0, 2, 3, 1)
+
+
+def point_set_loss(
+    points: torch.Tensor,
+    labels: torch.Tensor | None,
+    residual: Callable[[torch.Tensor], torch.Tensor],
+    set_size: int,
+    num_sets: int,
+    normalize: bool,
+    generator: torch.Generator | None,
+    keysets: Keysets | None,
+) -> torch.Tensor:
+    """Mean residual over point sets sampled inside label instances.
+
+    ``residual`` maps gathered sets (B, S, set_size, 3) to one value per set (B, S). The mean runs
+    over the sets of images that have any instance; with none, the result is a zero that keeps
+    the autograd graph of ``points``.
+    """
+    check_tensor(points, "points", 4, channels=3)
+    check_finite(points, "points")
+    if keysets is None:
+        if labels is None:
+            raise ValueError("give labels (B, H, W) or precomputed keysets=(idx, valid)")
+        check_labels(labels)
+        check_same_grid(points, "points", labels, "labels")
+        if labels.device != points.device:
+            raise ValueError(f"labels are on {labels.device}, points on {points.device}")
+        idx, valid = sample_point_sets(labels, num_sets, set_size, generator=generator)
+    else:
+        idx, valid = keysets
+        if idx.ndim != 3 or idx.shape[0] != points.shape[0] or idx.shape[2] != set_size:
+            raise ValueError(
+                f"keysets idx must have shape (B={points.shape[0]}, S, {set_size}), got {tuple(idx.shape)}"
+            )
+        if valid.shape != (points.shape[0],):
+            raise ValueError(f"keysets valid must have shape ({points.shape[0]},), got {tuple(valid.shape)}")
+    if normalize:
+        points = normalize_by_mean_depth(points)
+    values = residual(gather_sets(points, idx))
+    weights = valid.to(values.dtype).unsqueeze(1)
+    return (values * weights).sum() / (weights.sum() * values.shape[1]).clamp_min(1.0)

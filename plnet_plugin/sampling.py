@@ -1,0 +1,165 @@
+"""Keyset sampling: random point sets inside label instances, vectorised over a batch.
+
+PLNet draws N_p = 512 four-point sets inside pseudo-planes and N_l = 128 three-point sets on line
+supports per image, the number of sets of an instance proportional to its pixel count (Sec. 3.3,
+3.4). Here the allocation is exact and deterministic (largest remainder, at least one set per
+instance whenever ``num_sets`` >= the number of instances) and only the pixels are random, which
+gives the proportionality the paper asks for with less variance than the reference's
+"ceil per region, then resample" scheme. Everything runs as a handful of tensor operations on the
+labels' device: no Python loop over images, instances or sets.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from plnet_plugin.validation import check_labels
+
+
+def instance_index(labels: torch.Tensor, max_ids: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
+    """Precompute what :func:`sample_point_sets` needs from a label map: sort order and counts.
+
+    Sorting pixels by instance is the one costly step of sampling. Computing it per image in
+    DataLoader workers (e.g. in the dataset's ``prepare``) and passing the collated result as
+    ``index=`` leaves only small gathers on the training step's critical path. ``counts`` has a
+    fixed length so that the default collate function can stack it.
+
+    Args:
+        labels: integer (H, W) or (B, H, W) instance ids, 0 = none.
+        max_ids: length of ``counts``; labels must be below it.
+
+    Returns:
+        ``(order, counts)``: int64 (..., H*W) pixel indices sorted by instance id (stable), and
+        int64 (..., max_ids) pixel count of each id (index 0 = unlabelled pixels).
+
+    Example:
+        >>> order, counts = instance_index(torch.tensor([[2, 0], [1, 2]]), max_ids=4)
+        >>> order.tolist(), counts.tolist()
+        ([1, 2, 0, 3], [1, 1, 2, 0])
+    """
+    if not isinstance(labels, torch.Tensor) or labels.ndim not in (2, 3):
+        raise ValueError(f"labels must be a (H, W) or (B, H, W) tensor, got {getattr(labels, 'shape', type(labels))}")
+    batched = labels if labels.ndim == 3 else labels.unsqueeze(0)
+    check_labels(batched)
+    order, counts = _sort_by_id(batched, max_ids)
+    if labels.ndim == 2:
+        return order[0], counts[0]
+    return order, counts
+
+
+def _sort_by_id(labels: torch.Tensor, max_ids: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Stable sort order (B, N) of pixels by id and counts (B, num_ids) from one sort.
+
+    Counts come from binary searches in the sorted ids, so the whole cost is the sort itself.
+    ``num_ids`` is ``max_ids`` when given, else the largest id + 1.
+    """
+    flat = labels.flatten(1)
+    ids, order = torch.sort(flat.int(), dim=1, stable=True)
+    if flat.numel():
+        low, high = int(ids[:, 0].min()), int(ids[:, -1].max())
+    else:
+        low, high = 0, 0
+    if low < 0:
+        raise ValueError(f"labels must be non-negative instance ids (0 = none), got {low}")
+    if max_ids is not None and high >= max_ids:
+        raise ValueError(f"labels must lie below max_ids={max_ids}, got {high}")
+    num_ids = high + 1 if max_ids is None else max_ids
+    bounds = torch.arange(num_ids + 1, device=labels.device, dtype=torch.int32).expand(ids.shape[0], -1)
+    edges = torch.searchsorted(ids.contiguous(), bounds.contiguous())
+    return order, (edges[:, 1:] - edges[:, :-1]).long()
+
+
+def allocate_sets(counts: torch.Tensor, num_sets: int) -> torch.Tensor:
+    """Split ``num_sets`` among instances in proportion to their pixel counts.
+
+    Each present instance first gets one set when there are at most ``num_sets`` instances; the
+    rest is shared in proportion to the counts by largest remainder in exact integer arithmetic, so every row of a batch with
+    any instance sums to exactly ``num_sets``.
+
+    Args:
+        counts: int64 (B, L) pixel count of instances 1..L per image.
+        num_sets: sets per image.
+
+    Returns:
+        int64 (B, L) sets per instance; rows of images without instances are 0.
+
+    Example:
+        >>> allocate_sets(torch.tensor([[900, 100, 0], [1, 1, 1]]), 10)
+        tensor([[8, 2, 0],
+                [4, 3, 3]])
+    """
+    present = counts > 0
+    num_present = present.sum(1, keepdim=True)
+    floor_each = (present & (num_present <= num_sets)).long()
+    remaining = num_sets - floor_each.sum(1, keepdim=True)
+    total = counts.sum(1, keepdim=True).clamp_min(1)
+    share = counts * remaining
+    base, remainder = share // total, share % total
+    leftover = remaining - base.sum(1, keepdim=True)
+    rank_key = torch.where(present, remainder, torch.full_like(remainder, -1))
+    order = torch.argsort(rank_key, dim=1, descending=True, stable=True)
+    ranks = torch.empty_like(order).scatter_(1, order, torch.arange(order.shape[1], device=order.device).expand_as(order))
+    bonus = (ranks < leftover) & present
+    return (floor_each + base + bonus.long()) * present.long()
+
+
+def sample_point_sets(
+    labels: torch.Tensor,
+    num_sets: int,
+    set_size: int,
+    generator: torch.Generator | None = None,
+    index: tuple[torch.Tensor, torch.Tensor] | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Draw ``num_sets`` sets of ``set_size`` pixels per image, each set inside one instance.
+
+    Pixels are drawn uniformly with replacement inside the instance; the number of sets per
+    instance follows :func:`allocate_sets`.
+
+    Args:
+        labels: integer (B, H, W) instance ids, 0 = none (non-negative).
+        num_sets: sets per image (N_p = 512 for planes, N_l = 128 for lines in the paper).
+        set_size: pixels per set (4 for planes, 3 for lines).
+        generator: a ``torch.Generator`` on the labels' device, for reproducible draws.
+        index: optional ``(order, counts)`` from :func:`instance_index` of these labels, as
+            (B, H*W) and (B, max_ids) tensors; skips the sort and the histogram.
+
+    Returns:
+        ``(idx, valid)``: int64 (B, num_sets, set_size) flat pixel indices into H*W (row-major),
+        and bool (B,) telling which images have any instance. Rows of invalid images hold
+        arbitrary in-range indices and must be ignored.
+
+    Example:
+        >>> labels = torch.zeros(1, 4, 4, dtype=torch.long); labels[0, :2] = 1; labels[0, 3, 3] = 2
+        >>> idx, valid = sample_point_sets(labels, 8, 4, generator=torch.Generator().manual_seed(0))
+        >>> idx.shape, valid.tolist(), labels.flatten(1)[0, idx[0]].unique(dim=1).shape[1] <= 4
+        (torch.Size([1, 8, 4]), [True], True)
+    """
+    check_labels(labels)
+    num_sets, set_size = int(num_sets), int(set_size)
+    if num_sets < 1 or set_size < 1:
+        raise ValueError(f"num_sets and set_size must be positive, got {num_sets}, {set_size}")
+    batch, height, width = labels.shape
+    pixels = height * width
+    device = labels.device
+    if index is None:
+        order, counts = _sort_by_id(labels)
+    else:
+        order, counts = index
+        if order.shape != (batch, pixels) or counts.ndim != 2 or counts.shape[0] != batch:
+            raise ValueError(
+                f"index must be (order (B, H*W), counts (B, max_ids)) for labels {tuple(labels.shape)}, "
+                f"got {tuple(order.shape)} and {tuple(counts.shape)}"
+            )
+    num_ids = counts.shape[1]
+    quotas = torch.zeros_like(counts)
+    quotas[:, 1:] = allocate_sets(counts[:, 1:], num_sets)
+    valid = quotas[:, 1:].sum(1) > 0
+    quotas[:, 0] = torch.where(valid, 0, num_sets)
+    slot_ids = torch.repeat_interleave(torch.arange(batch * num_ids, device=device), quotas.flatten())
+    starts = (torch.cumsum(counts, dim=1) - counts).flatten()[slot_ids]
+    sizes = counts.flatten()[slot_ids]
+    draws = torch.rand((slot_ids.numel(), set_size), generator=generator, device=device)
+    ranks = (draws * sizes.unsqueeze(1)).long().minimum(sizes.unsqueeze(1) - 1)
+    image = (slot_ids // num_ids).unsqueeze(1)
+    idx = order.reshape(-1)[image * pixels + starts.unsqueeze(1) + ranks]
+    return idx.view(batch, num_sets, set_size), valid
