@@ -1,0 +1,332 @@
+"""On-disk cache of the prior label maps, and the ``plnet priors`` command that fills it.
+
+Layout (``docs/architecture.md``): an image ``<scene>/rgb/000123.png`` caches to
+``<scene>/priors/000123_seg.png`` (superpixels, plane prior) and ``<scene>/priors/000123_line.png``
+(line supports); an image that is not inside an ``rgb/`` folder caches to a ``priors/`` folder
+beside it. Both maps are 16-bit PNGs (labels up to 65535, no 255 cap), written atomically (temp
+file in the same folder, then ``os.replace``): a killed run never leaves a half-written PNG.
+
+The cache is keyed by the image path only: after changing the extraction parameters, rerun
+``plnet priors --overwrite``.
+
+Example (command line)::
+
+    plnet priors data/train --workers 4          # writes data/train/<scene>/priors/*.png
+    plnet priors data/train --out cache/ --skip-bad
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import dataclasses
+import logging
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .lines import extract_lines
+from .superpixels import DEFAULT_K, REFERENCE_AREA, extract_superpixels
+
+logger = logging.getLogger(__name__)
+
+#: File suffixes treated as images (case-insensitive).
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+#: Name of the cache folder.
+PRIORS_DIR = "priors"
+#: Name of the image folder of the dataset layout.
+RGB_DIR = "rgb"
+
+
+class ImageReadError(OSError):
+    """An image file that is missing or cannot be decoded (the message names the file)."""
+
+
+@dataclass(frozen=True)
+class PriorConfig:
+    """Parameters of both priors; defaults are the paper's (``k`` calibrated, see superpixels).
+
+    Attributes:
+        k, sigma, min_size, min_area, reference_area: :func:`extract_superpixels`.
+        min_length_ratio, distance: :func:`extract_lines`.
+        lsd_scale, lsd_refine: LSD's ``scale`` and ``refine`` in :func:`extract_lines`.
+    """
+
+    k: float = DEFAULT_K
+    sigma: float = 0.5
+    min_size: int = 50
+    min_area: float = 1000.0
+    reference_area: float = REFERENCE_AREA
+    min_length_ratio: float = 0.1
+    distance: float = 1.0
+    lsd_scale: float = 0.8
+    lsd_refine: str = "none"
+
+
+def _config(params: dict) -> PriorConfig:
+    names = {field.name for field in dataclasses.fields(PriorConfig)}
+    unknown = sorted(set(params) - names)
+    if unknown:
+        raise ValueError(f"unknown prior parameter(s) {unknown}; expected some of {sorted(names)}")
+    return PriorConfig(**params)
+
+
+def prior_cache_paths(image_path, src_root=None, out_root=None) -> tuple[Path, Path]:
+    """Cache paths ``(seg_path, line_path)`` of an image.
+
+    Args:
+        image_path: the image file, e.g. ``<scene>/rgb/000123.png``.
+        src_root, out_root: both given: the cache path is mirrored from under ``src_root`` to
+            under ``out_root`` (``plnet priors SRC --out OUT``); ``image_path`` must then lie
+            under ``src_root``.
+
+    Returns:
+        ``<scene>/priors/000123_seg.png`` and ``<scene>/priors/000123_line.png`` (for an image
+        outside an ``rgb/`` folder, ``priors/`` beside the image).
+
+    Example:
+        >>> [p.as_posix() for p in prior_cache_paths("s/rgb/000123.png")]
+        ['s/priors/000123_seg.png', 's/priors/000123_line.png']
+        >>> [p.as_posix() for p in prior_cache_paths("a/b/x.jpg", "a", "out")]
+        ['out/b/priors/x_seg.png', 'out/b/priors/x_line.png']
+    """
+    if (src_root is None) != (out_root is None):
+        raise ValueError(f"src_root and out_root must be given together, got {src_root!r} and {out_root!r}")
+    image_path = Path(image_path)
+    folder = image_path.parent
+    cache_dir = (folder.parent if folder.name == RGB_DIR else folder) / PRIORS_DIR
+    if src_root is not None:
+        try:
+            relative = cache_dir.relative_to(Path(src_root))
+        except ValueError:
+            raise ValueError(f"image_path {str(image_path)!r} is not under src_root {str(src_root)!r}") from None
+        cache_dir = Path(out_root) / relative
+    stem = image_path.stem
+    return cache_dir / f"{stem}_seg.png", cache_dir / f"{stem}_line.png"
+
+
+def read_label_png(path) -> np.ndarray:
+    """Read a label PNG (8- or 16-bit, one channel) -> (H, W) int32.
+
+    Raises:
+        FileNotFoundError: the file does not exist.
+        ValueError: the file is not a one-channel 8/16-bit image (the message names it).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"label map {str(path)!r} does not exist")
+    labels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if labels is None or labels.ndim != 2 or labels.dtype not in (np.uint8, np.uint16):
+        got = "undecodable" if labels is None else f"shape {labels.shape}, dtype {labels.dtype}"
+        raise ValueError(f"label map {str(path)!r} must be a one-channel 8/16-bit PNG, got {got}")
+    return labels.astype(np.int32)
+
+
+def write_label_png(path, labels: np.ndarray) -> None:
+    """Write (H, W) integer labels in [0, 65535] as a 16-bit PNG, atomically.
+
+    The PNG is encoded in memory, written to a temporary file in the destination folder and
+    moved over ``path`` with ``os.replace``; parent folders are created.
+    """
+    labels = np.asarray(labels)
+    if labels.ndim != 2 or labels.dtype.kind not in "iu":
+        raise ValueError(f"labels must be an (H, W) integer array, got shape {labels.shape}, dtype {labels.dtype}")
+    if labels.size and (labels.min() < 0 or labels.max() > np.iinfo(np.uint16).max):
+        raise ValueError(f"labels must lie in [0, 65535] for a 16-bit PNG, got [{labels.min()}, {labels.max()}]")
+    ok, encoded = cv2.imencode(".png", labels.astype(np.uint16))
+    if not ok:
+        raise ValueError(f"could not encode labels of shape {labels.shape} as PNG")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(encoded.tobytes())
+        os.replace(temp, path)
+    except BaseException:
+        Path(temp).unlink(missing_ok=True)
+        raise
+
+
+def read_rgb(path) -> np.ndarray:
+    """Read an image file as (H, W, 3) uint8 RGB; raises :class:`ImageReadError` naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise ImageReadError(f"image {str(path)!r} does not exist")
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ImageReadError(f"cannot read image {str(path)!r}: not a decodable PNG/JPEG file")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def compute_priors(rgb_uint8: np.ndarray, **params) -> tuple[np.ndarray, np.ndarray]:
+    """Both prior label maps of an image.
+
+    Args:
+        rgb_uint8: (H, W, 3) uint8 RGB image.
+        **params: fields of :class:`PriorConfig` overriding its defaults.
+
+    Returns:
+        ``(plane_labels, line_labels)``, each (H, W) int32 with 0 = none.
+
+    Example:
+        >>> import numpy as np
+        >>> img = np.zeros((288, 384, 3), np.uint8); img[:, 192:] = 200
+        >>> plane, line = compute_priors(img)
+        >>> int(plane.max()), int(line.max())
+        (2, 1)
+    """
+    config = _config(params)
+    plane = extract_superpixels(rgb_uint8, config.k, config.sigma, config.min_size, config.min_area, config.reference_area)
+    line, _ = extract_lines(rgb_uint8, config.min_length_ratio, config.distance, config.lsd_scale, config.lsd_refine)
+    return plane, line
+
+
+def read_cached_priors(seg_path, line_path, shape=None) -> tuple[np.ndarray, np.ndarray] | None:
+    """Both cached maps when present, readable, of one shape (and of ``shape`` when given); else None."""
+    try:
+        plane, line = read_label_png(seg_path), read_label_png(line_path)
+    except (OSError, ValueError):
+        return None
+    if plane.shape != line.shape or (shape is not None and plane.shape != tuple(shape)):
+        return None
+    return plane, line
+
+
+def load_or_compute_priors(
+    image_path, rgb_uint8: np.ndarray | None = None, write: bool = False, src_root=None, out_root=None, **params
+) -> tuple[np.ndarray, np.ndarray]:
+    """Prior label maps of an image: from its cache when valid, else computed.
+
+    Args:
+        image_path: the image file; its cache paths come from :func:`prior_cache_paths`.
+        rgb_uint8: (H, W, 3) uint8 pixels of the image if already loaded (else it is read). A
+            cache whose maps are not (H, W) is treated as stale and recomputed.
+        write: write computed maps to the cache.
+        src_root, out_root: a mirrored cache location, see :func:`prior_cache_paths`.
+        **params: :class:`PriorConfig` fields, used when computing.
+
+    Returns:
+        ``(plane_labels, line_labels)``, each (H, W) int32.
+    """
+    _config(params)
+    seg_path, line_path = prior_cache_paths(image_path, src_root, out_root)
+    shape = None if rgb_uint8 is None else np.shape(rgb_uint8)[:2]
+    cached = read_cached_priors(seg_path, line_path, shape)
+    if cached is not None:
+        return cached
+    rgb = read_rgb(image_path) if rgb_uint8 is None else rgb_uint8
+    plane, line = compute_priors(rgb, **params)
+    if write:
+        write_label_png(seg_path, plane)
+        write_label_png(line_path, line)
+    return plane, line
+
+
+def find_images(src_dir) -> list[Path]:
+    """Images (png/jpg/jpeg) under ``src_dir``, sorted, outside ``priors/`` folders.
+
+    When the tree follows the dataset layout (some images lie in ``rgb/`` folders), only the
+    images in ``rgb/`` folders are returned, so depth maps and ground-truth label PNGs beside
+    them are not mistaken for pictures.
+    """
+    src_dir = Path(src_dir)
+    if not src_dir.is_dir():
+        raise ValueError(f"src_dir {str(src_dir)!r} is not a directory")
+    images = sorted(
+        path
+        for path in src_dir.rglob("*")
+        if path.suffix.lower() in IMAGE_SUFFIXES
+        and PRIORS_DIR not in path.relative_to(src_dir).parts[:-1]
+        and path.is_file()
+    )
+    in_rgb = [path for path in images if path.parent.name == RGB_DIR]
+    return in_rgb or images
+
+
+def _cache_one(image_path: Path, seg_path: Path, line_path: Path, overwrite: bool, params: dict) -> str:
+    """Compute and write the priors of one image unless cached; returns "cached" or "written"."""
+    if not overwrite and read_cached_priors(seg_path, line_path) is not None:
+        return "cached"
+    plane, line = compute_priors(read_rgb(image_path), **params)
+    write_label_png(seg_path, plane)
+    write_label_png(line_path, line)
+    return "written"
+
+
+def _init_worker() -> None:
+    cv2.setNumThreads(1)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``plnet priors``."""
+    parser.add_argument("src_dir", metavar="SRC_DIR", type=Path, help="folder searched recursively for png/jpg images")
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help="write the cache under DIR, mirroring the layout of SRC_DIR (default: beside the images)")
+    parser.add_argument("--workers", type=int, default=min(4, os.cpu_count() or 1), metavar="N",
+                        help="worker processes; 1 runs in this process (default: min(4, CPUs))")
+    parser.add_argument("--skip-bad", action="store_true", help="log unreadable images and continue instead of failing")
+    parser.add_argument("--overwrite", action="store_true", help="recompute images whose cache is already complete")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``plnet priors``; returns the exit status (1 on an unreadable image without --skip-bad)."""
+    from tqdm import tqdm
+
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, format="plnet priors: %(message)s")
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    images = find_images(args.src_dir)
+    roots = (args.src_dir, args.out) if args.out is not None else (None, None)
+    jobs = [(path, *prior_cache_paths(path, *roots), args.overwrite, {}) for path in images]
+    counts = {"written": 0, "cached": 0, "bad": 0}
+    progress = tqdm(total=len(jobs), desc="priors", unit="img", file=sys.stderr, disable=None)
+    executor = None
+    try:
+        if args.workers == 1:
+            _init_worker()
+            results = ((job[0], _run(_cache_one, job)) for job in jobs)
+        else:
+            executor = concurrent.futures.ProcessPoolExecutor(args.workers, initializer=_init_worker)
+            futures = {executor.submit(_cache_one, *job): job[0] for job in jobs}
+            results = ((futures[f], _outcome(f)) for f in concurrent.futures.as_completed(futures))
+        for image_path, outcome in results:
+            progress.update()
+            if isinstance(outcome, ImageReadError):
+                if not args.skip_bad:
+                    progress.close()
+                    logger.error("error: %s (use --skip-bad to skip unreadable images)", outcome)
+                    return 1
+                logger.warning("skipping: %s", outcome)
+                counts["bad"] += 1
+            else:
+                counts[outcome] += 1
+    finally:
+        progress.close()
+        if executor is not None:
+            executor.shutdown(wait=True, cancel_futures=True)
+    logger.info("%d images: %d written, %d already cached, %d unreadable skipped",
+                len(jobs), counts["written"], counts["cached"], counts["bad"])
+    return 0
+
+
+def _run(function, job):
+    """Call ``function(*job)``, returning an :class:`ImageReadError` instead of raising it."""
+    try:
+        return function(*job)
+    except ImageReadError as exc:
+        return exc
+
+
+def _outcome(future: concurrent.futures.Future):
+    """A finished future's result, or its :class:`ImageReadError`."""
+    exc = future.exception()
+    if isinstance(exc, ImageReadError):
+        return exc
+    return future.result()

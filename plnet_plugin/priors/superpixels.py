@@ -1,0 +1,111 @@
+"""Plane prior: Felzenszwalb graph-segmentation superpixels, large regions only.
+
+PLNet (Sec. 3.3) treats every Felzenszwalb superpixel larger than 1000 pixels of a 384x288 image
+as a piece of a plane. This module runs OpenCV's implementation of the same algorithm
+(``cv2.ximgproc.segmentation``), keeps the regions above the area threshold (scaled with the
+image area at other resolutions) and relabels them 1..N by decreasing area; everything else is 0.
+
+Unlike the reference code, the region that contains pixel (0, 0) (the segmenter's label 0, often a
+large wall or ceiling) is kept like any other region.
+
+Calibration of ``k`` (OpenCV) against the paper's scikit-image ``felzenszwalb(scale=100,
+sigma=0.5, min_size=50)``: on clean synthetic indoor pictures any k in 75..150 gives the same
+regions, but with camera-like noise (sigma 6-10 grey levels) OpenCV's k=100 over-segments compared
+with scikit-image (its smoothing and rounding differ), and k=125 matches scikit-image's kept-region
+count and overlap best. ``DEFAULT_K = 125`` is that calibration; the measured table is in
+``docs/priors.md`` and ``benchmarks/bench_priors.py`` re-measures it.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+#: Image area (pixels) at which ``min_area`` is given: the paper's 384x288 training resolution.
+REFERENCE_AREA = 384 * 288
+
+#: OpenCV graph-segmentation ``k`` equivalent to scikit-image ``scale=100`` (see module docstring).
+DEFAULT_K = 125.0
+
+
+def _check_rgb(rgb_uint8: np.ndarray, name: str = "rgb_uint8") -> np.ndarray:
+    """Validate an (H, W, 3) uint8 image and return it as a C-contiguous array."""
+    if not isinstance(rgb_uint8, np.ndarray):
+        raise ValueError(f"{name} must be a numpy array of shape (H, W, 3) and dtype uint8, got {type(rgb_uint8).__name__}")
+    if rgb_uint8.dtype != np.uint8:
+        raise ValueError(f"{name} must have dtype uint8, got {rgb_uint8.dtype}")
+    if rgb_uint8.ndim != 3 or rgb_uint8.shape[2] != 3 or rgb_uint8.shape[0] < 2 or rgb_uint8.shape[1] < 2:
+        raise ValueError(f"{name} must have shape (H, W, 3) with H, W >= 2, got {tuple(rgb_uint8.shape)}")
+    return np.ascontiguousarray(rgb_uint8)
+
+
+def relabel_by_area(segments: np.ndarray, min_pixels: float) -> np.ndarray:
+    """Keep the regions of a label map with more than ``min_pixels`` pixels, renumbered by area.
+
+    Args:
+        segments: (H, W) non-negative integer region ids (every id is a region, 0 included).
+        min_pixels: a region is kept when its pixel count is strictly greater than this.
+
+    Returns:
+        (H, W) int32: 0 for dropped pixels, kept regions 1..N with 1 the largest (ties: lower
+        input id first).
+
+    Example:
+        >>> import numpy as np
+        >>> relabel_by_area(np.array([[0, 0, 0], [1, 1, 2]]), min_pixels=1).tolist()
+        [[1, 1, 1], [2, 2, 0]]
+    """
+    flat = segments.ravel()
+    counts = np.bincount(flat)
+    order = np.argsort(-counts, kind="stable")
+    kept = order[counts[order] > min_pixels]
+    lut = np.zeros(counts.shape[0], dtype=np.int32)
+    lut[kept] = np.arange(1, kept.shape[0] + 1, dtype=np.int32)
+    return lut[segments]
+
+
+def extract_superpixels(
+    rgb_uint8: np.ndarray,
+    k: float = DEFAULT_K,
+    sigma: float = 0.5,
+    min_size: int = 50,
+    min_area: float = 1000.0,
+    reference_area: float = REFERENCE_AREA,
+) -> np.ndarray:
+    """Plane-prior label map: large Felzenszwalb superpixels of an RGB image.
+
+    Args:
+        rgb_uint8: (H, W, 3) uint8 RGB image (channel order does not matter to the segmenter).
+        k: OpenCV graph-segmentation threshold constant on 0..255 intensities. Default 125,
+            calibrated to match the paper's scikit-image ``scale=100`` (module docstring).
+        sigma: Gaussian pre-smoothing. Default 0.5 (paper).
+        min_size: minimum component size enforced by the segmenter. Default 50 (paper).
+        min_area: regions with more than ``min_area * H * W / reference_area`` pixels are kept.
+            Default 1000 (paper, at 384x288).
+        reference_area: image area at which ``min_area`` is given. Default 384*288.
+
+    Returns:
+        (H, W) int32 labels: 0 = no plane, regions 1..N sorted by decreasing area.
+
+    Example:
+        >>> import numpy as np
+        >>> img = np.zeros((288, 384, 3), np.uint8); img[:, 192:] = 200
+        >>> labels = extract_superpixels(img)   # two flat halves; the two blurred boundary
+        >>> np.unique(labels).tolist()          # columns are small regions of their own -> 0
+        [0, 1, 2]
+    """
+    rgb = _check_rgb(rgb_uint8)
+    if not k > 0:
+        raise ValueError(f"k must be > 0, got {k}")
+    if not sigma >= 0:
+        raise ValueError(f"sigma must be >= 0, got {sigma}")
+    if int(min_size) != min_size or min_size < 1:
+        raise ValueError(f"min_size must be a positive integer, got {min_size}")
+    if not min_area >= 0:
+        raise ValueError(f"min_area must be >= 0, got {min_area}")
+    if not reference_area > 0:
+        raise ValueError(f"reference_area must be > 0, got {reference_area}")
+    segmenter = cv2.ximgproc.segmentation.createGraphSegmentation(float(sigma), float(k), int(min_size))
+    segments = segmenter.processImage(rgb)
+    height, width = rgb.shape[:2]
+    return relabel_by_area(segments, min_area * height * width / reference_area)
