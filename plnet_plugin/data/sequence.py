@@ -1,0 +1,572 @@
+"""Readers of video sequences for self-supervised training, and the common sample pipeline.
+
+:class:`FrameSequenceDataset` holds what every training reader shares: an index of target
+frames whose source frames ``t + o`` (``o`` in ``offsets``) all exist, and the pipeline of
+``__getitem__``: read -> border crop -> resize (intrinsics, ground-truth maps and 2-D lines
+follow) -> ``prepare(sample)`` -> augmentation (flip mirrors K and every (H, W) map; colour
+jitter goes to ``color_aug``). The readers differ only in how they find frames and
+intrinsics:
+
+* :class:`SequenceDataset` reads the on-disk layout of ``docs/design`` (also written by the
+  synthetic generator)::
+
+      <root>/<split>/<scene>/rgb/000000.png      (or .jpg)
+                            depth/000000.png    16-bit millimetres, 0 = invalid   (optional)
+                            planes/000000.png   16-bit plane ids, 0 = not planar  (optional)
+                            lines/000000.json   visible 3-D / 2-D segments        (optional)
+                            intrinsics.txt      fx fy cx cy width height
+                            poses.txt           camera-to-world, 12 or 16 numbers a line (optional)
+
+* :class:`SyntheticIndoor` is that layout with the synthetic generator's defaults;
+* ``NYUDepthV2Train`` (``nyu_train.py``) and ``FolderVideo`` (``folder.py``) read other layouts.
+
+The returned sample dict is the one of ``docs/architecture.md``.
+
+Example:
+    >>> ds = SyntheticIndoor("data/synthetic", height=192, width=256)   # doctest: +SKIP
+    >>> sample = ds[0]                                                   # doctest: +SKIP
+    >>> sample["color"].shape, sample["K"].shape, sample["offsets"]      # doctest: +SKIP
+    (torch.Size([3, 3, 192, 256]), torch.Size([3, 3]), tensor([-1,  1]))
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset, default_collate
+
+from plnet_plugin.data.augment import AugmentConfig, SampleAugmentation, augmentation_generator
+from plnet_plugin.geometry import scale_intrinsics
+
+__all__ = [
+    "FrameSequenceDataset",
+    "SceneFrames",
+    "SequenceDataset",
+    "SyntheticIndoor",
+    "collate_samples",
+    "frame_offsets",
+    "read_intrinsics",
+    "read_poses",
+]
+
+#: depth PNGs store millimetres
+DEPTH_PNG_SCALE = 1000.0
+#: default spacing of SyntheticIndoor clips, in rendered frames (see docs/datasets.md)
+SYNTHETIC_FRAME_STEP = 2
+#: file extensions of RGB frames, in order of preference
+RGB_EXTENSIONS = (".png", ".jpg", ".jpeg")
+
+_TRAILING_INT = re.compile(r"(\d+)$")
+
+
+@dataclass(frozen=True)
+class SceneFrames:
+    """The frames of one scene (video sequence) as found on disk.
+
+    Attributes:
+        name: scene name (relative folder).
+        keys: (N,) int64, strictly increasing frame numbers; offsets are added to these.
+        rgb: N paths of the RGB frames, in the order of ``keys``.
+        intrinsics: (3, 3) float64 K in pixels at ``intrinsics_size``.
+        intrinsics_size: (height, width) that K refers to; ``None``: the frames' own size.
+        depth: N paths (or ``None`` where missing) of 16-bit depth PNGs in mm; ``None``: no depth.
+        planes: N paths (or ``None``) of 16-bit plane-id PNGs; ``None``: no plane ground truth.
+        lines: N paths (or ``None``) of line JSON files; ``None``: no line ground truth.
+        poses: (N, 4, 4) float64 camera-to-world poses; ``None``: no poses.
+        targets: frame numbers allowed as targets (a split file's); ``None``: all.
+    """
+
+    name: str
+    keys: np.ndarray
+    rgb: tuple[Path, ...]
+    intrinsics: np.ndarray
+    intrinsics_size: tuple[int, int] | None = None
+    depth: tuple[Path | None, ...] | None = None
+    planes: tuple[Path | None, ...] | None = None
+    lines: tuple[Path | None, ...] | None = None
+    poses: np.ndarray | None = None
+    targets: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.rgb)
+        if self.keys.shape != (n,) or (n > 1 and not np.all(np.diff(self.keys) > 0)):
+            raise ValueError(f"scene {self.name!r}: keys must be ({n},) strictly increasing, got {self.keys.shape}")
+        for field in ("depth", "planes", "lines"):
+            paths = getattr(self, field)
+            if paths is not None and len(paths) != n:
+                raise ValueError(f"scene {self.name!r}: {field} must list {n} entries, got {len(paths)}")
+        if self.poses is not None and self.poses.shape != (n, 4, 4):
+            raise ValueError(f"scene {self.name!r}: poses must be ({n}, 4, 4), got {self.poses.shape}")
+        if self.intrinsics.shape != (3, 3):
+            raise ValueError(f"scene {self.name!r}: intrinsics must be (3, 3), got {self.intrinsics.shape}")
+
+
+def frame_offsets(frames: int, frame_step: int) -> tuple[int, ...]:
+    """Source-frame offsets for a clip of ``frames`` frames centred on the target.
+
+    Args:
+        frames: clip length, odd and >= 1 (1 = the target alone, 3, 5, ...).
+        frame_step: spacing between consecutive clip frames, in frame numbers (>= 1).
+
+    Returns:
+        the offsets in the sample order: ``(-k, k)`` for 3 frames, ``(-2k, -k, k, 2k)`` for 5.
+
+    Example:
+        >>> frame_offsets(5, 10)
+        (-20, -10, 10, 20)
+    """
+    if frames < 1 or frames % 2 == 0:
+        raise ValueError(f"frames must be an odd number >= 1, got {frames}")
+    if frame_step < 1:
+        raise ValueError(f"frame_step must be >= 1, got {frame_step}")
+    half = frames // 2
+    return tuple(o * frame_step for o in range(-half, half + 1) if o != 0)
+
+
+def read_intrinsics(path: str | Path) -> tuple[np.ndarray, tuple[int, int] | None]:
+    """Read an intrinsics file: ``fx fy cx cy width height``, ``fx fy cx cy``, or a 3x3 matrix.
+
+    Args:
+        path: text file with 6, 4 or 9 whitespace-separated numbers (pixels).
+
+    Returns:
+        ``(K, size)``: K (3, 3) float64 and the (height, width) it refers to, or ``None`` when
+        the file gives no size (then K is taken at the frames' own size).
+    """
+    values = np.array(Path(path).read_text().split(), dtype=np.float64)
+    if values.size == 9:
+        K = values.reshape(3, 3)
+        if not np.allclose(K[2], [0.0, 0.0, 1.0]) or K[1, 0] != 0.0:
+            raise ValueError(f"intrinsics file {path}: a 3x3 matrix must have rows (fx s cx) (0 fy cy) (0 0 1)")
+        return K, None
+    if values.size not in (4, 6):
+        raise ValueError(
+            f"intrinsics file {path}: expected 'fx fy cx cy width height', 'fx fy cx cy' or 9 numbers, "
+            f"got {values.size} numbers"
+        )
+    fx, fy, cx, cy = values[:4]
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    size = (int(values[5]), int(values[4])) if values.size == 6 else None
+    return K, size
+
+
+def read_poses(path: str | Path) -> np.ndarray:
+    """Read ``poses.txt``: one camera-to-world pose a line, 12 (3x4) or 16 (4x4) numbers, row-major.
+
+    Returns:
+        (N, 4, 4) float64.
+    """
+    rows = [line.split() for line in Path(path).read_text().splitlines() if line.strip()]
+    if not rows or any(len(r) not in (12, 16) for r in rows):
+        lengths = sorted({len(r) for r in rows})
+        raise ValueError(f"poses file {path}: every line must hold 12 or 16 numbers, got lengths {lengths}")
+    poses = np.tile(np.eye(4), (len(rows), 1, 1))
+    for pose, row in zip(poses, rows):
+        pose[: len(row) // 4] = np.array(row, dtype=np.float64).reshape(-1, 4)
+    return poses
+
+
+def frame_number(path: Path) -> int:
+    """The trailing integer of a file's stem (``000042.png`` -> 42, ``rgb_00042.jpg`` -> 42)."""
+    match = _TRAILING_INT.search(path.stem)
+    if match is None:
+        raise ValueError(f"frame file {path} has no frame number at the end of its name")
+    return int(match.group(1))
+
+
+def read_rgb(path: Path) -> np.ndarray:
+    """Read an 8-bit colour image as (H, W, 3) uint8 RGB."""
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise ValueError(f"cannot read image {path}")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def read_png16(path: Path) -> np.ndarray:
+    """Read a single-channel 8- or 16-bit PNG (depth in mm, label ids) as (H, W) uint16."""
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None or image.ndim != 2 or image.dtype not in (np.uint8, np.uint16):
+        raise ValueError(f"{path} must be a single-channel 8- or 16-bit PNG")
+    return image.astype(np.uint16, copy=False)
+
+
+def collate_samples(batch: list[dict]) -> dict:
+    """``default_collate`` for sample dicts that keeps the variable-length ``lines`` as a list.
+
+    Use it as ``DataLoader(..., collate_fn=collate_samples)`` with ``frames=1`` readers that
+    return ground-truth ``lines``; for training samples it equals ``default_collate``.
+    """
+    lines = [sample.pop("lines") for sample in batch if "lines" in sample]
+    out = default_collate(batch)
+    if lines:
+        out["lines"] = lines
+    return out
+
+
+class _CropResize:
+    """Border crop then resize of one frame size; applies to images, maps, K and 2-D points."""
+
+    def __init__(self, size: tuple[int, int], border: int, out_size: tuple[int, int] | None) -> None:
+        height, width = size
+        if height <= 2 * border or width <= 2 * border:
+            raise ValueError(f"border {border} leaves nothing of a {width}x{height} image")
+        self.border = border
+        self.cropped = (height - 2 * border, width - 2 * border)
+        self.out = out_size or self.cropped
+        self.scale = (self.out[1] / self.cropped[1], self.out[0] / self.cropped[0])  # (sx, sy)
+
+    def image(self, array: np.ndarray, nearest: bool) -> np.ndarray:
+        b = self.border
+        array = array[b : array.shape[0] - b, b : array.shape[1] - b] if b else array
+        if self.out == self.cropped:
+            return array
+        if nearest:
+            interpolation = cv2.INTER_NEAREST_EXACT
+        else:
+            interpolation = cv2.INTER_AREA if self.out[0] < self.cropped[0] else cv2.INTER_LINEAR
+        return cv2.resize(array, (self.out[1], self.out[0]), interpolation=interpolation)
+
+    def points(self, uv: np.ndarray) -> np.ndarray:
+        """Pixel coordinates (..., 2) in the stored frame -> in the output frame."""
+        return (uv - self.border) * np.array(self.scale)
+
+    def intrinsics(self, K: torch.Tensor) -> torch.Tensor:
+        """K (3, 3) of the stored frame -> K of the output frame (crop shifts cx, cy; then scale)."""
+        K = K.clone()
+        K[:2, 2] -= self.border
+        return scale_intrinsics(K, *self.scale)
+
+
+class FrameSequenceDataset(Dataset):
+    """Target frames with their source frames, read from a list of :class:`SceneFrames`.
+
+    A target with frame number ``t`` is indexed only when every source ``t + o``
+    (``o`` in :attr:`offsets`) exists in its scene (and, when the scene lists ``targets``,
+    ``t`` is one of them).
+
+    Args:
+        scenes: the scenes, as found by a reader.
+        height, width: output size; ``None`` keeps the (cropped) stored size.
+        frames: clip length (1, 3 or 5; any odd number).
+        frame_step: spacing of the clip's frames in frame numbers.
+        augment: ``False``, ``True`` (PLNet's flip + colour jitter), or an :class:`AugmentConfig`.
+        prepare: ``prepare(sample)`` called after loading and resizing, before augmentation; it
+            may add (H, W) integer maps (they are flipped with the images).
+        seed: base seed of the augmentation (with the epoch and the index, see :meth:`set_epoch`).
+        border: pixels cropped from each side of the stored frames before resizing.
+
+    The sample dict holds ``color``, ``color_aug``, ``K``, ``offsets``, ``image_path``,
+    ``index``, ``flipped``; ``depth_gt``, ``plane_gt``, ``line_gt`` (rasterised segments) and
+    ``pose_gt`` (F, 4, 4) camera-to-world when the data has them (a scene lacking a file
+    gives an all-zero, i.e. invalid, map); with ``frames=1`` also ``lines``:
+    ``{"p2d": (L, 2, 2), "p3d": (L, 2, 3)}`` float32 at the output resolution (batch those
+    with :func:`collate_samples`).
+    """
+
+    def __init__(
+        self,
+        scenes: Sequence[SceneFrames],
+        height: int | None = None,
+        width: int | None = None,
+        frames: int = 3,
+        frame_step: int = 1,
+        augment: bool | AugmentConfig = False,
+        prepare: Callable[[dict], None] | None = None,
+        seed: int = 0,
+        border: int = 0,
+    ) -> None:
+        if (height is None) != (width is None):
+            raise ValueError(f"height and width must be given together, got height={height}, width={width}")
+        if height is not None and (height < 1 or width < 1):
+            raise ValueError(f"height and width must be positive, got {height}x{width}")
+        if border < 0:
+            raise ValueError(f"border must be >= 0, got {border}")
+        if prepare is not None and not callable(prepare):
+            raise ValueError(f"prepare must be callable or None, got {type(prepare).__name__}")
+        self.scenes = list(scenes)
+        self.size = None if height is None else (int(height), int(width))
+        self.frames = frames
+        self.frame_step = frame_step
+        self.offsets = frame_offsets(frames, frame_step)
+        self.prepare = prepare
+        self.seed = int(seed)
+        self.border = int(border)
+        self.epoch = 0
+        if isinstance(augment, AugmentConfig):
+            self.augmentation: SampleAugmentation | None = SampleAugmentation(augment)
+        elif isinstance(augment, bool):
+            self.augmentation = SampleAugmentation() if augment else None
+        else:
+            raise ValueError(f"augment must be a bool or an AugmentConfig, got {type(augment).__name__}")
+        self.has_depth = any(s.depth is not None for s in self.scenes)
+        self.has_planes = any(s.planes is not None for s in self.scenes)
+        self.has_lines = any(s.lines is not None for s in self.scenes)
+        self.has_poses = any(s.poses is not None for s in self.scenes)
+        if self.has_poses and not all(s.poses is not None for s in self.scenes):
+            raise ValueError("poses.txt must be present in all scenes or in none")
+        self._scene_ids, self._positions = self._build_index()
+
+    def _build_index(self) -> tuple[np.ndarray, np.ndarray]:
+        offsets = np.array(self.offsets, dtype=np.int64)
+        scene_ids, positions = [], []
+        for scene_id, scene in enumerate(self.scenes):
+            keys = scene.keys
+            if keys.size == 0:
+                continue
+            wanted = keys[:, None] + offsets[None, :]
+            found = np.minimum(np.searchsorted(keys, wanted), keys.size - 1)
+            ok = np.all(keys[found] == wanted, axis=1)
+            if scene.targets is not None:
+                ok &= np.isin(keys, scene.targets)
+            rows = np.concatenate([np.arange(keys.size)[:, None], found], axis=1)[ok]
+            positions.append(rows)
+            scene_ids.append(np.full(len(rows), scene_id, dtype=np.int64))
+        if not positions:
+            return np.zeros(0, np.int64), np.zeros((0, 1 + offsets.size), np.int64)
+        return np.concatenate(scene_ids), np.concatenate(positions)
+
+    def __len__(self) -> int:
+        return len(self._scene_ids)
+
+    def set_epoch(self, epoch: int) -> None:
+        """Set the epoch mixed into the augmentation seed; call before each epoch's iteration.
+
+        DataLoader workers get a copy of the dataset when an epoch's iteration starts
+        (``persistent_workers=False``, the default), so they see the new epoch.
+        """
+        if epoch < 0:
+            raise ValueError(f"epoch must be >= 0, got {epoch}")
+        self.epoch = int(epoch)
+
+    def target(self, index: int) -> tuple[str, int]:
+        """``(scene name, frame number)`` of the target frame of sample ``index``."""
+        scene = self.scenes[self._scene_ids[index]]
+        return scene.name, int(scene.keys[self._positions[index, 0]])
+
+    def __getitem__(self, index: int) -> dict:
+        if not -len(self) <= index < len(self):
+            raise IndexError(f"index {index} out of range for a dataset of {len(self)} samples")
+        index = int(index) % len(self)
+        scene = self.scenes[self._scene_ids[index]]
+        positions = self._positions[index]
+        target = int(positions[0])
+        rgb = [read_rgb(scene.rgb[p]) for p in positions]
+        stored = rgb[0].shape[:2]
+        if any(image.shape[:2] != stored for image in rgb):
+            raise ValueError(f"scene {scene.name!r}: frames of one clip differ in size")
+        geometry = _CropResize(stored, self.border, self.size)
+        K = torch.from_numpy(scene.intrinsics)
+        if scene.intrinsics_size is not None and scene.intrinsics_size != stored:
+            K = _CropResize(scene.intrinsics_size, 0, stored).intrinsics(K)
+        color = np.stack([geometry.image(image, nearest=False) for image in rgb])
+        sample: dict = {
+            "color": torch.from_numpy(color).permute(0, 3, 1, 2).float().div_(255.0),
+            "K": geometry.intrinsics(K).float(),
+            "offsets": torch.tensor(self.offsets, dtype=torch.int64),
+            "image_path": str(scene.rgb[target]),
+            "index": index,
+            "flipped": False,
+        }
+        out_h, out_w = geometry.out
+        if self.has_depth:
+            depth = self._read_map(scene.depth, target, geometry)
+            sample["depth_gt"] = torch.from_numpy(depth.astype(np.float32) / DEPTH_PNG_SCALE)[None]
+        if self.has_planes:
+            sample["plane_gt"] = torch.from_numpy(self._read_map(scene.planes, target, geometry).astype(np.int64))
+        if self.has_lines:
+            lines = self._read_lines(scene.lines, target, geometry)
+            sample["line_gt"] = self._rasterize(lines["p2d"], out_h, out_w)
+            if self.frames == 1:
+                sample["lines"] = lines
+        if self.has_poses:
+            sample["pose_gt"] = torch.from_numpy(scene.poses[positions]).float()
+        if self.prepare is not None:
+            self.prepare(sample)
+        if self.augmentation is not None:
+            self.augmentation(sample, augmentation_generator(self.seed, self.epoch, index))
+        else:
+            sample["color_aug"] = sample["color"]
+        return sample
+
+    def _read_map(self, paths: tuple[Path | None, ...] | None, position: int, geometry: _CropResize) -> np.ndarray:
+        path = None if paths is None else paths[position]
+        if path is None:
+            return np.zeros(geometry.out, dtype=np.uint16)
+        return geometry.image(read_png16(path), nearest=True)
+
+    @staticmethod
+    def _read_lines(paths: tuple[Path | None, ...] | None, position: int, geometry: _CropResize) -> dict:
+        path = None if paths is None else paths[position]
+        segments = json.loads(path.read_text())["segments"] if path is not None else []
+        p2d = np.array([s["p2d"] for s in segments], dtype=np.float64).reshape(-1, 2, 2)
+        p3d = np.array([s["p3d"] for s in segments], dtype=np.float64).reshape(-1, 2, 3)
+        return {
+            "p2d": torch.from_numpy(geometry.points(p2d)).float(),
+            "p3d": torch.from_numpy(p3d).float(),
+        }
+
+    @staticmethod
+    def _rasterize(p2d: torch.Tensor, height: int, width: int) -> torch.Tensor:
+        from plnet_plugin.priors.lines import rasterize_segments
+
+        labels = rasterize_segments(p2d.reshape(-1, 4).numpy(), height, width, distance=1.0)
+        return torch.as_tensor(np.asarray(labels), dtype=torch.int64)
+
+    def __repr__(self) -> str:
+        size = "stored size" if self.size is None else f"{self.size[0]}x{self.size[1]}"
+        return (
+            f"{type(self).__name__}({len(self)} samples from {len(self.scenes)} scenes, {size}, "
+            f"offsets={self.offsets}, augment={self.augmentation is not None})"
+        )
+
+
+def _stem_index(folder: Path, suffix: str) -> dict[int, Path]:
+    if not folder.is_dir():
+        return {}
+    return {frame_number(p): p for p in folder.iterdir() if p.suffix.lower() == suffix}
+
+
+def _optional_paths(folder: Path, suffix: str, keys: np.ndarray) -> tuple[Path | None, ...] | None:
+    found = _stem_index(folder, suffix)
+    if not found:
+        return None
+    return tuple(found.get(int(k)) for k in keys)
+
+
+def find_layout_scene(folder: Path, name: str) -> SceneFrames:
+    """Read one scene folder of the design layout (``rgb/``, ``intrinsics.txt``, optional rest)."""
+    rgb_dir = folder / "rgb"
+    frames = {frame_number(p): p for p in rgb_dir.iterdir() if p.suffix.lower() in RGB_EXTENSIONS}
+    if not frames:
+        raise ValueError(f"scene {folder}: no {'/'.join(RGB_EXTENSIONS)} frames in {rgb_dir}")
+    keys = np.array(sorted(frames), dtype=np.int64)
+    if not (folder / "intrinsics.txt").is_file():
+        raise ValueError(f"scene {folder}: intrinsics.txt is missing")
+    K, size = read_intrinsics(folder / "intrinsics.txt")
+    poses = None
+    if (folder / "poses.txt").is_file():
+        all_poses = read_poses(folder / "poses.txt")
+        if keys[-1] >= len(all_poses):
+            raise ValueError(f"scene {folder}: poses.txt has {len(all_poses)} lines, frame {keys[-1]} needs more")
+        poses = all_poses[keys]
+    return SceneFrames(
+        name=name,
+        keys=keys,
+        rgb=tuple(frames[int(k)] for k in keys),
+        intrinsics=K,
+        intrinsics_size=size,
+        depth=_optional_paths(folder / "depth", ".png", keys),
+        planes=_optional_paths(folder / "planes", ".png", keys),
+        lines=_optional_paths(folder / "lines", ".json", keys),
+        poses=poses,
+    )
+
+
+def select_scenes(names: list[str], scenes: Sequence[str] | None, where: Path) -> list[str]:
+    """Keep the scene names listed in ``scenes`` (all when ``None``); unknown names are an error."""
+    if scenes is None:
+        return names
+    missing = sorted(set(scenes) - set(names))
+    if missing:
+        raise ValueError(f"scenes {missing} not found in {where}")
+    return [n for n in names if n in set(scenes)]
+
+
+class SequenceDataset(FrameSequenceDataset):
+    """Reader of the sequence layout ``<root>/<split>/<scene>/{rgb,depth,planes,lines}/...``.
+
+    Frame numbers are the file stems (``000123.png`` is frame 123, the 124th line of
+    ``poses.txt``); offsets are in frame numbers.
+
+    Args:
+        root: dataset folder.
+        split: sub-folder of ``root`` holding the scenes (``"train"``, ``"test"``).
+        height, width: output size (``None``: the stored size).
+        frames: clip length (1, 3 or 5).
+        frame_step: source frames are at ``±frame_step`` (and ``±2 frame_step`` for 5 frames).
+        augment: ``False``, ``True`` (flip + colour jitter, PLNet) or an :class:`AugmentConfig`.
+        prepare: callable on the sample after loading/resizing, before augmentation.
+        seed: augmentation seed.
+        scenes: names of the scenes to use (all when ``None``).
+
+    Example:
+        >>> ds = SequenceDataset("data/synthetic", "test", frames=1)   # doctest: +SKIP
+        >>> ds[0]["depth_gt"].shape                                     # doctest: +SKIP
+        torch.Size([1, 240, 320])
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        split: str = "train",
+        height: int | None = None,
+        width: int | None = None,
+        frames: int = 3,
+        frame_step: int = 1,
+        augment: bool | AugmentConfig = False,
+        prepare: Callable[[dict], None] | None = None,
+        seed: int = 0,
+        scenes: Sequence[str] | None = None,
+    ) -> None:
+        self.root = Path(root)
+        self.split = split
+        split_dir = self.root / split
+        if not split_dir.is_dir():
+            raise ValueError(f"root/split must be a folder of scenes, {split_dir} does not exist")
+        names = sorted(p.name for p in split_dir.iterdir() if (p / "rgb").is_dir())
+        if not names:
+            raise ValueError(f"no scene folders with an rgb/ sub-folder in {split_dir}")
+        names = select_scenes(names, scenes, split_dir)
+        super().__init__(
+            [find_layout_scene(split_dir / n, n) for n in names],
+            height=height,
+            width=width,
+            frames=frames,
+            frame_step=frame_step,
+            augment=augment,
+            prepare=prepare,
+            seed=seed,
+        )
+
+
+class SyntheticIndoor(SequenceDataset):
+    """The embedded synthetic indoor video (``plnet synth``), read as a :class:`SequenceDataset`.
+
+    Same arguments as :class:`SequenceDataset`; the default ``frame_step`` is
+    :data:`SYNTHETIC_FRAME_STEP`, a camera baseline at which self-supervision works on the
+    generator's trajectories (see ``docs/datasets.md``).
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        split: str = "train",
+        height: int | None = None,
+        width: int | None = None,
+        frames: int = 3,
+        frame_step: int | None = None,
+        augment: bool | AugmentConfig = False,
+        prepare: Callable[[dict], None] | None = None,
+        seed: int = 0,
+        scenes: Sequence[str] | None = None,
+    ) -> None:
+        super().__init__(
+            root,
+            split=split,
+            height=height,
+            width=width,
+            frames=frames,
+            frame_step=SYNTHETIC_FRAME_STEP if frame_step is None else frame_step,
+            augment=augment,
+            prepare=prepare,
+            seed=seed,
+            scenes=scenes,
+        )
+
