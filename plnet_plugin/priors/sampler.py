@@ -1,0 +1,152 @@
+"""The prior-mask sampler: images or cached label maps -> plane/line label masks and keysets."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+import torch
+
+from plnet_plugin.priors.cache import (
+    PriorConfig,
+    compute_priors,
+    prior_cache_paths,
+    read_cached_priors,
+    write_label_png,
+)
+from plnet_plugin.sampling import sample_point_sets
+from plnet_plugin.validation import check_labels, check_tensor
+
+
+def image_to_uint8(image: torch.Tensor) -> np.ndarray:
+    """A float (3, H, W) image in [0, 1] -> (H, W, 3) uint8 RGB (rounded), for the extractors."""
+    check_tensor(image, "image", 3)
+    if image.shape[0] != 3:
+        raise ValueError(f"image must have shape (3, H, W), got {tuple(image.shape)}")
+    return (image.detach().clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).cpu().numpy()
+
+
+def resize_labels(labels: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Nearest-neighbour resize of an (H, W) integer label map to (height, width)."""
+    if labels.shape == (height, width):
+        return labels
+    return cv2.resize(labels.astype(np.int32), (width, height), interpolation=cv2.INTER_NEAREST).astype(np.int32)
+
+
+class PriorMaskSampler:
+    """Plane and line prior masks for an image and random keysets on them (Sec. 3.3 and 3.4).
+
+    Labels come from the on-disk cache written by ``plnet priors`` (resized by nearest neighbour
+    when the cached maps have another resolution) or, when there is no cache, are computed with
+    :func:`~plnet_plugin.priors.superpixels.extract_superpixels` and
+    :func:`~plnet_plugin.priors.lines.extract_lines` at the image's resolution.
+
+    Three uses:
+
+    - ``sampler.labels(rgb_uint8, image_path)`` for one image (numpy in, numpy out);
+    - ``sampler(sample)`` as a dataset's ``prepare`` callable: adds ``plane_labels`` and
+      ``line_labels`` (int64 (H, W) tensors) to the sample dict, from ``sample["image_path"]``'s
+      cache or from ``sample["color"][0]``; picklable, so it runs in DataLoader workers;
+    - ``sampler.keysets(plane_labels, line_labels, generator)`` on a batch, on the labels' device:
+      ``{"plane": (idx, valid), "line": (idx, valid)}`` for the ``keysets=`` argument of
+      :class:`~plnet_plugin.losses.plane.PlaneConsistency` and
+      :class:`~plnet_plugin.losses.line.LineConsistency`.
+
+    Args:
+        num_plane_sets: 4-point sets per image, N_p (default 512).
+        num_line_sets: 3-point sets per image, N_l (default 128).
+        cache: read cached label maps when present (default True).
+        write_cache: write computed maps to the cache (default False: a dataset may be read-only).
+        **prior_params: fields of :class:`~plnet_plugin.priors.cache.PriorConfig` used when
+            computing labels (e.g. ``k=125``, ``min_length_ratio=0.1``).
+
+    Example:
+        >>> import numpy as np, torch
+        >>> sampler = PriorMaskSampler(num_plane_sets=64, num_line_sets=16)
+        >>> img = np.zeros((96, 128, 3), np.uint8); img[:, 64:] = 200
+        >>> plane, line = sampler.labels(img)
+        >>> keys = sampler.keysets(torch.from_numpy(plane)[None], torch.from_numpy(line)[None])
+        >>> keys["plane"][0].shape, keys["line"][0].shape
+        (torch.Size([1, 64, 4]), torch.Size([1, 16, 3]))
+    """
+
+    def __init__(
+        self,
+        num_plane_sets: int = 512,
+        num_line_sets: int = 128,
+        cache: bool = True,
+        write_cache: bool = False,
+        **prior_params,
+    ) -> None:
+        if int(num_plane_sets) < 1 or int(num_line_sets) < 1:
+            raise ValueError(f"num_plane_sets and num_line_sets must be positive, got {num_plane_sets}, {num_line_sets}")
+        self.num_plane_sets = int(num_plane_sets)
+        self.num_line_sets = int(num_line_sets)
+        self.cache = cache
+        self.write_cache = write_cache
+        try:
+            PriorConfig(**prior_params)
+        except TypeError as error:
+            raise ValueError(f"prior_params: {error}") from None
+        self.prior_params = dict(prior_params)
+
+    def labels(self, rgb_uint8: np.ndarray, image_path=None) -> tuple[np.ndarray, np.ndarray]:
+        """Plane and line labels (H, W) int32 of one (H, W, 3) uint8 image, at its resolution."""
+        height, width = np.shape(rgb_uint8)[:2]
+        if image_path is not None and self.cache:
+            cached = read_cached_priors(*prior_cache_paths(image_path))
+            if cached is not None:
+                return tuple(resize_labels(labels, height, width) for labels in cached)
+        plane, line = compute_priors(rgb_uint8, **self.prior_params)
+        if image_path is not None and self.write_cache:
+            seg_path, line_path = prior_cache_paths(image_path)
+            write_label_png(seg_path, plane)
+            write_label_png(line_path, line)
+        return plane, line
+
+    def __call__(self, sample: dict) -> dict:
+        """Add ``plane_labels`` and ``line_labels`` to a sample dict (see docs/architecture.md)."""
+        if "color" not in sample:
+            raise ValueError("sample must hold 'color' (F, 3, H, W) or (3, H, W) to extract priors from")
+        target = sample["color"][0] if sample["color"].ndim == 4 else sample["color"]
+        plane, line = self.labels(image_to_uint8(target), sample.get("image_path"))
+        sample["plane_labels"] = torch.from_numpy(plane.astype(np.int64))
+        sample["line_labels"] = torch.from_numpy(line.astype(np.int64))
+        return sample
+
+    def batch_labels(
+        self, images: torch.Tensor, image_paths: Sequence | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Labels of a batch of float images (B, 3, H, W) in [0, 1] -> two int64 (B, H, W) tensors.
+
+        Extraction runs on the CPU image by image (OpenCV); the result is on ``images.device``.
+        """
+        check_tensor(images, "images", 4, channels=3)
+        paths = list(image_paths) if image_paths is not None else [None] * images.shape[0]
+        if len(paths) != images.shape[0]:
+            raise ValueError(f"image_paths has {len(paths)} entries for {images.shape[0]} images")
+        pairs = [self.labels(image_to_uint8(image), path) for image, path in zip(images, paths)]
+        plane = torch.from_numpy(np.stack([p for p, _ in pairs]).astype(np.int64)).to(images.device)
+        line = torch.from_numpy(np.stack([q for _, q in pairs]).astype(np.int64)).to(images.device)
+        return plane, line
+
+    def keysets(
+        self,
+        plane_labels: torch.Tensor,
+        line_labels: torch.Tensor,
+        generator: torch.Generator | None = None,
+        plane_index: tuple[torch.Tensor, torch.Tensor] | None = None,
+        line_index: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Sample keysets on a batch of label maps (B, H, W), on their device.
+
+        ``plane_index`` / ``line_index`` are optional :func:`~plnet_plugin.sampling.instance_index`
+        results computed ahead (e.g. in DataLoader workers, after augmentation).
+        """
+        check_labels(plane_labels, "plane_labels")
+        check_labels(line_labels, "line_labels")
+        return {
+            "plane": sample_point_sets(plane_labels, self.num_plane_sets, 4, generator, plane_index),
+            "line": sample_point_sets(line_labels, self.num_line_sets, 3, generator, line_index),
+        }
