@@ -121,6 +121,7 @@ def test_sample_fields_follow_the_contract(layout_root: Path):
     assert s["color_aug"].shape == s["color"].shape
     assert s["K"].dtype == torch.float32 and torch.allclose(s["K"], torch.from_numpy(K_STORED).float())
     assert s["offsets"].dtype == torch.int64
+    assert s["crop_box"].tolist() == [0, 0, HEIGHT, WIDTH]
     # depth: 16-bit millimetres -> metres, 0 stays invalid
     frame = ds.target(0)[1]
     assert s["depth_gt"].shape == (1, HEIGHT, WIDTH)
@@ -275,6 +276,7 @@ def test_nyu_crop_intrinsics_equal_reference_values(tmp_path: Path):
     assert len(ds) == 1 and ds.target(0) == ("bedroom_0001", 10)
     s = ds[0]
     assert s["color"].shape == (3, 3, 288, 384)
+    assert s["crop_box"].tolist() == [16, 16, 448, 608]
     K = s["K"]
     assert torch.allclose(K[0, 0], torch.tensor(327.70), atol=0.005)
     assert torch.allclose(K[1, 1], torch.tensor(333.94), atol=0.005)

@@ -39,7 +39,7 @@ __all__ = [
 ]
 
 #: keys of the sample dict that are never treated as pixel maps by :func:`flip_sample`
-_NON_MAP_KEYS = ("K", "offsets", "pose_gt", "lines", "index", "image_path", "flipped")
+_NON_MAP_KEYS = ("K", "offsets", "crop_box", "pose_gt", "lines", "index", "image_path", "flipped")
 
 
 @dataclass(frozen=True)

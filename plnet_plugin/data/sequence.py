@@ -263,7 +263,9 @@ class FrameSequenceDataset(Dataset):
         border: pixels cropped from each side of the stored frames before resizing.
 
     The sample dict holds ``color``, ``color_aug``, ``K``, ``offsets``, ``image_path``,
-    ``index``, ``flipped``; ``depth_gt``, ``plane_gt``, ``line_gt`` (rasterised segments) and
+    ``index``, ``flipped`` and ``crop_box`` (int64 (4,): top, left, height, width of the
+    region of the stored target frame the sample shows, before resizing: a ``prepare`` that
+    reads full-frame maps, e.g. cached priors, crops them with it); ``depth_gt``, ``plane_gt``, ``line_gt`` (rasterised segments) and
     ``pose_gt`` (F, 4, 4) camera-to-world when the data has them (a scene lacking a file
     gives an all-zero, i.e. invalid, map); with ``frames=1`` also ``lines``:
     ``{"p2d": (L, 2, 2), "p3d": (L, 2, 3)}`` float32 at the output resolution (batch those
@@ -370,6 +372,7 @@ class FrameSequenceDataset(Dataset):
             "color": torch.from_numpy(color).permute(0, 3, 1, 2).float().div_(255.0),
             "K": geometry.intrinsics(K).float(),
             "offsets": torch.tensor(self.offsets, dtype=torch.int64),
+            "crop_box": torch.tensor((self.border, self.border, *geometry.cropped), dtype=torch.int64),
             "image_path": str(scene.rgb[target]),
             "index": index,
             "flipped": False,
