@@ -1,0 +1,299 @@
+"""A framework-free training-step API: PLNet's prior losses from whatever a training loop has.
+
+:class:`PLNetPriors` is one module a custom loop calls once per step, next to its own photometric
+loss::
+
+    priors = pp.PLNetPriors()                      # the paper's weights, scale 0 only
+    terms = priors(outputs, batch)                 # {"loss/cos", "loss/pc", "loss/lc", "total"}
+    (photometric + terms["total"]).backward()
+
+It computes, for each scale s in ``scales``, the planar smoothness L_cos (Eq. 7) on the plane
+coefficients with weight ``cos / 2**s``, and the plane and line consistency losses L_pc (Eq. 9)
+and L_lc (Eq. 10) on the camera points of that scale's depth (upsampled as inverse depth to the
+label maps' resolution when it is coarser), optionally P2Net's superpixel plane loss L_ssp; each
+term is averaged over the scales, like the paper's total loss. The point sets are drawn once per
+call and shared by all scales.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from plnet_plugin.geometry import backproject, pixel_rays
+from plnet_plugin.losses.line import line_consistency
+from plnet_plugin.losses.plane import plane_consistency
+from plnet_plugin.losses.smoothness import planar_smoothness
+from plnet_plugin.sampling import sample_point_sets
+from plnet_plugin.validation import check_intrinsics, check_labels, check_tensor
+
+#: pixels per point set of L_pc (tetrahedra) and L_lc (triangles)
+PLANE_SET_SIZE, LINE_SET_SIZE = 4, 3
+
+
+@dataclass(frozen=True)
+class PriorWeights:
+    """Weights of the prior terms; the defaults are the paper's (Sec. 4.1).
+
+    Attributes:
+        cos: planar smoothness L_cos at scale 0 (0.2); scale s uses ``cos / 2**s``.
+        pc: plane consistency L_pc (2.0).
+        lc: line consistency L_lc (0.5).
+        ssp: P2Net's superpixel plane loss L_ssp (0.0 = off; P2Net itself uses 0.05).
+
+    A weight of 0 switches its term off: it is neither computed nor returned.
+
+    Example:
+        >>> PriorWeights(ssp=0.05).active()
+        ('cos', 'pc', 'lc', 'ssp')
+    """
+
+    cos: float = 0.2
+    pc: float = 2.0
+    lc: float = 0.5
+    ssp: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("cos", "pc", "lc", "ssp"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"PriorWeights.{name} must be a finite number >= 0, got {value!r}")
+
+    def active(self) -> tuple[str, ...]:
+        """Names of the terms with a positive weight, in the order cos, pc, lc, ssp."""
+        return tuple(name for name in ("cos", "pc", "lc", "ssp") if getattr(self, name) > 0)
+
+
+def _per_scale(value, name: str) -> dict[int, torch.Tensor]:
+    """A tensor (scale 0) or a mapping {scale: tensor} -> {scale: tensor}."""
+    if isinstance(value, torch.Tensor):
+        return {0: value}
+    if isinstance(value, Mapping) and all(isinstance(v, torch.Tensor) for v in value.values()):
+        return {int(s): v for s, v in value.items()}
+    raise ValueError(f"{name} must be a tensor or a dict {{scale: tensor}}, got {type(value).__name__}")
+
+
+def _outputs_by_key(outputs: Mapping) -> dict[str, dict[int, torch.Tensor]]:
+    """Normalise the accepted ``outputs`` forms to {"coeff": {s: t}, "depth": {s: t}}."""
+    if not isinstance(outputs, Mapping) or not outputs:
+        raise ValueError(f"outputs must be a non-empty dict, got {type(outputs).__name__}")
+    if all(isinstance(k, int) for k in outputs):
+        found: dict[str, dict[int, torch.Tensor]] = {"coeff": {}, "depth": {}}
+        for scale, head in outputs.items():
+            if not isinstance(head, Mapping):
+                raise ValueError(f"outputs[{scale}] must be a PlanarHead output dict, got {type(head).__name__}")
+            for key in found:
+                if key in head:
+                    found[key][scale] = head[key]
+        return found
+    unknown = set(outputs) - {"coeff", "depth"}
+    if unknown:
+        raise ValueError(
+            f"outputs has unknown keys {sorted(map(str, unknown))}; expected {{scale: head dict}} or "
+            "keys 'coeff' and/or 'depth'"
+        )
+    return {key: _per_scale(outputs[key], f"outputs[{key!r}]") if key in outputs else {} for key in ("coeff", "depth")}
+
+
+def _require(per_scale: dict[int, torch.Tensor], scales: tuple[int, ...], what: str, term: str) -> None:
+    missing = [s for s in scales if s not in per_scale]
+    if missing:
+        raise ValueError(
+            f"{term} needs outputs {what!r} at scales {missing}; got {what!r} at scales {sorted(per_scale)} "
+            f"(set PriorWeights.{term}=0 to switch the term off)"
+        )
+
+
+def _labels_from_images(image: torch.Tensor, sampler) -> tuple[torch.Tensor, torch.Tensor]:
+    """Superpixel and line label maps (B, H, W) int64 of float images (B, 3, H, W) in [0, 1]."""
+    rgb = (image.detach().clamp(0, 1) * 255).round().to(torch.uint8).permute(0, 2, 3, 1).cpu().numpy()
+    planes, lines = zip(*(sampler.labels(np.ascontiguousarray(frame)) for frame in rgb))
+    to_tensor = lambda maps: torch.from_numpy(np.stack(maps).astype(np.int64)).to(image.device)  # noqa: E731
+    return to_tensor(planes), to_tensor(lines)
+
+
+class PLNetPriors(nn.Module):
+    """PLNet's prior losses for one training step of any loop, as a dict of weighted terms.
+
+    Args:
+        weights: :class:`PriorWeights` (the paper's by default: cos 0.2, pc 2.0, lc 0.5, ssp 0).
+        num_plane_sets: N_p, 4-point sets per image for L_pc (512).
+        num_line_sets: N_l, 3-point sets per image for L_lc (128).
+        scales: decoder scales to apply the priors at (PLNet trains scale 0 only).
+        normalize: divide camera points by each image's mean depth in L_pc and L_lc (True, as
+            the reference code).
+        extract_labels: when the batch has no label maps, compute them from ``batch["image"]``
+            with :class:`~plnet_plugin.priors.sampler.PriorMaskSampler` (superpixels and LSD
+            lines, on the CPU, ~0.1-0.5 s per image). False (default): missing labels are an error.
+
+    ``forward(outputs, batch, generator=None)``:
+
+    - ``outputs``: either ``{scale: head dict}`` as returned by
+      :func:`~plnet_plugin.head.wrap_depth_net` (a head dict holds ``"coeff"`` (B, 3, h, w) and
+      ``"depth"`` (B, 1, h, w)), or a dict with keys ``"coeff"`` and/or ``"depth"``, each a tensor
+      (scale 0) or ``{scale: tensor}``. L_cos needs ``coeff``; L_pc, L_lc and L_ssp need ``depth``.
+    - ``batch``: ``"K"`` float (B, 3, 3) intrinsics in pixels at the label maps' resolution (H, W),
+      needed by L_pc, L_lc, L_ssp; ``"image"`` float (B, 3, H, W) target image in [0, 1], or
+      ``{scale: image at that scale}``, needed by L_cos (a full-resolution image is resized with
+      antialiasing to each scale); ``"plane_labels"`` (L_pc, L_ssp) and ``"line_labels"`` (L_lc),
+      integer (B, H, W), 0 = none. Other keys are ignored.
+    - ``generator``: ``torch.Generator`` on the labels' device for reproducible point sets.
+
+    Returns:
+        dict of scalar tensors: ``"loss/cos"``, ``"loss/pc"``, ``"loss/lc"``, ``"loss/ssp"`` for the
+        terms with a positive weight, each already weighted and averaged over ``scales``, and
+        ``"total"``, their sum (a zero when every weight is 0).
+
+    Example:
+        >>> import torch, plnet_plugin as pp
+        >>> K = torch.tensor([[[20.0, 0, 8], [0, 20.0, 6], [0, 0, 1]]])
+        >>> head = pp.PlanarHead(in_channels=4)
+        >>> out = head(torch.randn(1, 4, 12, 16), pp.pixel_rays(K, 12, 16))
+        >>> labels = torch.ones(1, 12, 16, dtype=torch.long)
+        >>> batch = {"K": K, "image": torch.rand(1, 3, 12, 16), "plane_labels": labels, "line_labels": labels}
+        >>> terms = PLNetPriors(num_plane_sets=32, num_line_sets=8)({0: out}, batch)
+        >>> sorted(terms)
+        ['loss/cos', 'loss/lc', 'loss/pc', 'total']
+        >>> terms["total"].backward()
+    """
+
+    def __init__(
+        self,
+        weights: PriorWeights = PriorWeights(),
+        num_plane_sets: int = 512,
+        num_line_sets: int = 128,
+        scales: tuple[int, ...] = (0,),
+        normalize: bool = True,
+        extract_labels: bool = False,
+    ) -> None:
+        super().__init__()
+        if not isinstance(weights, PriorWeights):
+            raise ValueError(f"weights must be a PriorWeights, got {type(weights).__name__}")
+        if int(num_plane_sets) < 1 or int(num_line_sets) < 1:
+            raise ValueError(f"num_plane_sets and num_line_sets must be >= 1, got {num_plane_sets}, {num_line_sets}")
+        scales = tuple(int(s) for s in scales)
+        if not scales or min(scales) < 0 or len(set(scales)) != len(scales):
+            raise ValueError(f"scales must be distinct non-negative integers, got {scales}")
+        self.weights = weights
+        self.num_plane_sets = int(num_plane_sets)
+        self.num_line_sets = int(num_line_sets)
+        self.scales = scales
+        self.normalize = normalize
+        self.extract_labels = extract_labels
+        self._label_sampler = None
+        self.ssp_loss = None
+        if weights.ssp > 0:
+            from plnet_plugin.losses.superpixel_plane import SuperpixelPlaneLoss
+
+            self.ssp_loss = SuperpixelPlaneLoss()
+
+    def forward(self, outputs: Mapping, batch: Mapping, generator: torch.Generator | None = None) -> dict:
+        if not isinstance(batch, Mapping):
+            raise ValueError(f"batch must be a dict, got {type(batch).__name__}")
+        found = _outputs_by_key(outputs)
+        active = self.weights.active()
+        terms: dict[str, torch.Tensor] = {}
+        if "cos" in active:
+            terms["loss/cos"] = self._smoothness(found["coeff"], batch)
+        if {"pc", "lc", "ssp"} & set(active):
+            terms.update(self._geometric(found["depth"], batch, active, generator))
+        if terms:
+            terms["total"] = torch.stack(list(terms.values())).sum()
+        else:
+            reference = next(t for per_scale in found.values() for t in per_scale.values())
+            terms["total"] = reference.new_zeros(())
+        return terms
+
+    def _smoothness(self, coeff: dict[int, torch.Tensor], batch: Mapping) -> torch.Tensor:
+        _require(coeff, self.scales, "coeff", "cos")
+        if "image" not in batch:
+            raise ValueError("cos needs batch['image'], the target image (B, 3, H, W) in [0, 1]")
+        images = batch["image"]
+        values = []
+        for s in self.scales:
+            check_tensor(coeff[s], f"outputs coeff at scale {s}", 4, channels=3)
+            if isinstance(images, Mapping):
+                if s not in images:
+                    raise ValueError(f"batch['image'] has no entry for scale {s}; got scales {sorted(images)}")
+                image = images[s]
+            else:
+                image = images
+            check_tensor(image, "batch['image']", 4, channels=3)
+            if image.shape[-2:] != coeff[s].shape[-2:]:
+                image = F.interpolate(image, coeff[s].shape[-2:], mode="bilinear", align_corners=False, antialias=True)
+            values.append(self.weights.cos / 2**s * planar_smoothness(coeff[s], image))
+        return torch.stack(values).mean()
+
+    def _labels(self, batch: Mapping, device: torch.device) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        if "plane_labels" not in batch and "line_labels" not in batch and self.extract_labels:
+            if "image" not in batch or not isinstance(batch["image"], torch.Tensor):
+                raise ValueError("extract_labels needs batch['image'] as a full-resolution tensor (B, 3, H, W)")
+            if self._label_sampler is None:
+                from plnet_plugin.priors.sampler import PriorMaskSampler
+
+                self._label_sampler = PriorMaskSampler(cache=False)
+            return _labels_from_images(batch["image"], self._label_sampler)
+        labels = []
+        for key in ("plane_labels", "line_labels"):
+            value = batch.get(key)
+            if value is not None:
+                check_labels(value, f"batch[{key!r}]")
+                value = value.to(device)
+            labels.append(value)
+        return labels[0], labels[1]
+
+    def _geometric(self, depth: dict[int, torch.Tensor], batch: Mapping, active, generator) -> dict:
+        names = [n for n in ("pc", "lc", "ssp") if n in active]
+        _require(depth, self.scales, "depth", names[0])
+        if "K" not in batch:
+            raise ValueError(f"{'/'.join(names)} need batch['K'], intrinsics (B, 3, 3) at the label maps' resolution")
+        device = depth[self.scales[0]].device
+        plane_labels, line_labels = self._labels(batch, device)
+        needs = {"pc": ("plane_labels", plane_labels), "lc": ("line_labels", line_labels), "ssp": ("plane_labels", plane_labels)}
+        for name in names:
+            key, value = needs[name]
+            if value is None:
+                raise ValueError(
+                    f"{name} needs batch[{key!r}], integer (B, H, W) label maps (add them with a dataset "
+                    "prepare=PriorMaskSampler(), or use PLNetPriors(extract_labels=True))"
+                )
+        labels = plane_labels if plane_labels is not None else line_labels
+        height, width = labels.shape[-2:]
+        K = check_intrinsics(batch["K"]).to(device=device, dtype=depth[self.scales[0]].dtype)
+        rays = pixel_rays(K, height, width)
+        keysets = {}
+        if "pc" in names:
+            keysets["pc"] = sample_point_sets(plane_labels, self.num_plane_sets, PLANE_SET_SIZE, generator=generator)
+        if "lc" in names:
+            keysets["lc"] = sample_point_sets(line_labels, self.num_line_sets, LINE_SET_SIZE, generator=generator)
+        values: dict[str, list[torch.Tensor]] = {name: [] for name in names}
+        for s in self.scales:
+            full = self._full_resolution(depth[s], s, height, width)
+            points = backproject(full, rays)
+            if "pc" in names:
+                values["pc"].append(plane_consistency(points, normalize=self.normalize, keysets=keysets["pc"]))
+            if "lc" in names:
+                values["lc"].append(line_consistency(points, normalize=self.normalize, keysets=keysets["lc"]))
+            if "ssp" in names:
+                values["ssp"].append(self.ssp_loss(full, rays, plane_labels))
+        weights = {"pc": self.weights.pc, "lc": self.weights.lc, "ssp": self.weights.ssp}
+        return {f"loss/{n}": weights[n] * torch.stack(values[n]).mean() for n in names}
+
+    @staticmethod
+    def _full_resolution(depth: torch.Tensor, scale: int, height: int, width: int) -> torch.Tensor:
+        """Depth (B, 1, h, w) at the labels' (height, width): bilinear on inverse depth when coarser."""
+        check_tensor(depth, f"outputs depth at scale {scale}", 4, channels=1)
+        if depth.shape[-2:] == (height, width):
+            return depth
+        if depth.shape[-2] > height or depth.shape[-1] > width:
+            raise ValueError(
+                f"outputs depth at scale {scale} is {tuple(depth.shape[-2:])}, larger than the label maps {(height, width)}"
+            )
+        inverse = F.interpolate(1.0 / depth, (height, width), mode="bilinear", align_corners=False)
+        return 1.0 / inverse
