@@ -58,8 +58,11 @@ __all__ = [
 
 #: depth PNGs store millimetres
 DEPTH_PNG_SCALE = 1000.0
-#: default spacing of SyntheticIndoor clips, in rendered frames (see docs/datasets.md)
-SYNTHETIC_FRAME_STEP = 2
+#: default spacing of SyntheticIndoor clips, in rendered frames. The generator renders 30 frames/s
+#: at 0.3-0.5 m/s; k = 5 gives a median 7.4 cm / 4.8 deg between t and t+k (20 trajectories, see
+#: docs/datasets.md): 3-6 px of parallax at 2.5 m at 96x128-192x256 (k = 1: 0.6-1.2 px) while
+#: under 10 % of the view leaves the frame (k = 10: ~16 %).
+SYNTHETIC_FRAME_STEP = 5
 #: file extensions of RGB frames, in order of preference
 RGB_EXTENSIONS = (".png", ".jpg", ".jpeg")
 
