@@ -21,7 +21,6 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -108,14 +107,6 @@ def _require(per_scale: dict[int, torch.Tensor], scales: tuple[int, ...], what: 
             f"{term} needs outputs {what!r} at scales {missing}; got {what!r} at scales {sorted(per_scale)} "
             f"(set PriorWeights.{term}=0 to switch the term off)"
         )
-
-
-def _labels_from_images(image: torch.Tensor, sampler) -> tuple[torch.Tensor, torch.Tensor]:
-    """Superpixel and line label maps (B, H, W) int64 of float images (B, 3, H, W) in [0, 1]."""
-    rgb = (image.detach().clamp(0, 1) * 255).round().to(torch.uint8).permute(0, 2, 3, 1).cpu().numpy()
-    planes, lines = zip(*(sampler.labels(np.ascontiguousarray(frame)) for frame in rgb))
-    to_tensor = lambda maps: torch.from_numpy(np.stack(maps).astype(np.int64)).to(image.device)  # noqa: E731
-    return to_tensor(planes), to_tensor(lines)
 
 
 class PLNetPriors(nn.Module):
@@ -238,7 +229,7 @@ class PLNetPriors(nn.Module):
                 from plnet_plugin.priors.sampler import PriorMaskSampler
 
                 self._label_sampler = PriorMaskSampler(cache=False)
-            return _labels_from_images(batch["image"], self._label_sampler)
+            return self._label_sampler.batch_labels(batch["image"])
         labels = []
         for key in ("plane_labels", "line_labels"):
             value = batch.get(key)

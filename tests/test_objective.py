@@ -196,3 +196,38 @@ def test_missing_outputs_raise_clear_errors():
 def test_bad_configuration_raises(kwargs):
     with pytest.raises(ValueError):
         PLNetPriors(**kwargs)
+
+
+def test_extract_labels_computes_the_priors_from_the_image():
+    from plnet_plugin.priors.sampler import PriorMaskSampler
+
+    outputs, _ = head_outputs()
+    image = torch.full((2, 3, H, W), 0.2)
+    image[:, :, :, W // 2 :] = 0.8   # two flat regions and one vertical edge
+    batch = {"K": make_K(), "image": image}
+    with pytest.raises(ValueError, match="extract_labels=True"):
+        PLNetPriors()(outputs, batch)
+    terms = PLNetPriors(extract_labels=True)(outputs, batch, generator=torch.Generator().manual_seed(4))
+    planes, lines = PriorMaskSampler(cache=False).batch_labels(image)
+    direct = PLNetPriors()(
+        outputs, {**batch, "plane_labels": planes, "line_labels": lines}, generator=torch.Generator().manual_seed(4)
+    )
+    assert planes.max() > 0
+    for name in direct:
+        torch.testing.assert_close(terms[name], direct[name])
+
+
+def test_ssp_term_is_p2nets_loss_weighted():
+    big_h, big_w = 48, 64
+    K = torch.tensor([[[60.0, 0, 31.5], [0, 60.0, 23.5], [0, 0, 1]]])
+    rays = pp.pixel_rays(K, big_h, big_w)
+    depth = (2.0 + torch.rand(1, 1, big_h, big_w, generator=torch.Generator().manual_seed(0))).requires_grad_()
+    planes = torch.ones(1, big_h, big_w, dtype=torch.long)
+    planes[:, :, big_w // 2 :] = 2   # two regions of 1536 px, above P2Net's 1000 px minimum
+    priors = PLNetPriors(PriorWeights(cos=0, pc=0, lc=0, ssp=0.05))
+    terms = priors({"depth": depth}, {"K": K, "plane_labels": planes})
+    expected = 0.05 * pp.SuperpixelPlaneLoss()(depth, rays, planes)
+    assert sorted(terms) == ["loss/ssp", "total"] and expected.item() > 0
+    torch.testing.assert_close(terms["loss/ssp"], expected)
+    terms["total"].backward()
+    assert depth.grad.abs().sum() > 0
