@@ -1,0 +1,172 @@
+"""Training checkpoints: atomic writes, ``weights_only`` loading, RNG states as tensors.
+
+A checkpoint is a dict (see ``docs/architecture.md``): ``step``, ``epoch``, ``config`` (plain
+dict of the resolved ``TrainConfig``), ``model`` (state dict of the ``SfMModel``: ``depth.*`` and
+``pose.*``), ``optimizer``, ``scheduler``, ``scaler``, ``rng`` (tensors), ``sampler`` (epoch and
+position in the epoch), ``plugins`` (names), ``nonfinite`` (skipped-step counter). It contains only
+tensors and plain Python values, so ``torch.load(path, weights_only=True)`` opens it without
+running code.
+
+Example:
+    >>> import tempfile, os
+    >>> path = os.path.join(tempfile.mkdtemp(), "c.pt")
+    >>> save_checkpoint({"step": 3, "rng": rng_state()}, path)
+    >>> load_checkpoint(path)["step"]
+    3
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+#: keys every training checkpoint must have
+REQUIRED_KEYS = ("step", "epoch", "config", "model", "optimizer", "scheduler", "rng", "sampler")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, corrupt, or does not fit the model/config it is loaded into."""
+
+
+def rng_state(generators: dict[str, torch.Generator] | None = None) -> dict[str, torch.Tensor]:
+    """The torch, CUDA, numpy and python RNG states (and those of ``generators``) as tensors."""
+    np_state = np.random.get_state()
+    py_version, py_internal, py_gauss = random.getstate()
+    state = {
+        "torch": torch.get_rng_state(),
+        "numpy_keys": torch.from_numpy(np.asarray(np_state[1], dtype=np.int64)),
+        "numpy_pos": torch.tensor([np_state[2], np_state[3]], dtype=torch.int64),
+        "numpy_gauss": torch.tensor([np_state[4]], dtype=torch.float64),
+        "python": torch.tensor(py_internal, dtype=torch.int64),
+        "python_version": torch.tensor(py_version, dtype=torch.int64),
+        "python_gauss": torch.tensor([float("nan") if py_gauss is None else py_gauss], dtype=torch.float64),
+    }
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        state["cuda"] = torch.stack(torch.cuda.get_rng_state_all())
+    for name, gen in (generators or {}).items():
+        state[f"generator/{name}"] = gen.get_state()
+    return state
+
+
+def set_rng_state(state: dict[str, torch.Tensor], generators: dict[str, torch.Generator] | None = None) -> None:
+    """Restore what :func:`rng_state` returned (missing generators keep their state)."""
+    torch.set_rng_state(state["torch"].cpu())
+    keys = state["numpy_keys"].cpu().numpy().astype(np.uint32)
+    pos, has_gauss = (int(v) for v in state["numpy_pos"].tolist())
+    np.random.set_state(("MT19937", keys, pos, has_gauss, float(state["numpy_gauss"][0])))
+    gauss = float(state["python_gauss"][0])
+    random.setstate((int(state["python_version"]), tuple(int(v) for v in state["python"].tolist()),
+                     None if np.isnan(gauss) else gauss))
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(list(state["cuda"].cpu()))
+    for name, gen in (generators or {}).items():
+        key = f"generator/{name}"
+        if key in state:
+            gen.set_state(state[key].cpu())
+
+
+def save_checkpoint(payload: dict[str, Any], path: str | Path) -> Path:
+    """Write ``payload`` atomically: a temporary file in the same folder, fsync, then rename.
+
+    A reader (or a run killed at any moment) sees either the previous complete file or the new
+    complete file, never a partial one.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            torch.save(payload, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+    return path
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", required: tuple[str, ...] = ()) -> dict:
+    """``torch.load(path, weights_only=True)`` with clear errors.
+
+    Args:
+        path: checkpoint file.
+        map_location: where tensors go (default CPU).
+        required: keys the checkpoint must contain.
+
+    Raises:
+        CheckpointError: missing file, unreadable/corrupt file, not a dict, or missing keys.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {str(path)!r} not found")
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as exc:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is corrupt or not a plnet_plugin checkpoint "
+            f"(torch.load(weights_only=True) failed: {type(exc).__name__}: {str(exc)[:200]})"
+        ) from exc
+    if not isinstance(ckpt, dict):
+        raise CheckpointError(f"checkpoint {str(path)!r} must hold a dict, got {type(ckpt).__name__}")
+    missing = [k for k in required if k not in ckpt]
+    if missing:
+        raise CheckpointError(f"checkpoint {str(path)!r} lacks {missing}; it is not a plnet_plugin training checkpoint")
+    return ckpt
+
+
+def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], what: str, path: str | Path) -> None:
+    """``module.load_state_dict(state)`` raising :class:`CheckpointError` on mismatching keys/shapes."""
+    try:
+        module.load_state_dict(state)
+    except RuntimeError as exc:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r}: the stored {what} does not fit this configuration "
+            f"(different --method/--head/--num-layers/--scales?): {str(exc)[:300]}"
+        ) from exc
+
+
+def load_depth_model(path: str | Path, map_location: str | torch.device = "cpu"):
+    """The trained depth network of a checkpoint, ready for inference.
+
+    The network is rebuilt from the stored config (heads come from the plugins the run used, found
+    through the entry-point group and the stored ``plugins`` list); the pose net is dropped.
+
+    Args:
+        path: a checkpoint written by ``plnet train`` (e.g. ``RUN/checkpoints/last.pt``).
+        map_location: device of the returned model (default CPU).
+
+    Returns:
+        ``(model, config)``: a :class:`~plnet_plugin.baseline.model.DepthModel` in eval mode
+        (``model(image, K)`` -> ``{scale: {"disp", "depth", ...}}``, ``model.height``,
+        ``model.width``) and the run's resolved ``TrainConfig``.
+
+    Raises:
+        CheckpointError: missing/corrupt file, or weights that do not fit the stored config.
+    """
+    from plnet_plugin.baseline.config import TrainConfig
+    from plnet_plugin.baseline.model import build_depth_model
+    from plnet_plugin.baseline.plugins import make_plugin_manager
+
+    ckpt = load_checkpoint(path, map_location, required=("config", "model"))
+    try:
+        config = TrainConfig.from_dict(ckpt["config"]).resolve()
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint {str(path)!r} has an invalid config: {exc}") from exc
+    pm = make_plugin_manager(config.plugins, config.entry_points)
+    model = build_depth_model(config, pm, pretrained=False)
+    prefix = "depth."
+    state = {k[len(prefix):]: v for k, v in ckpt["model"].items() if k.startswith(prefix)}
+    load_state(model, state, "depth network", path)
+    return model.to(map_location).eval(), config

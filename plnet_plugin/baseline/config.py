@@ -1,0 +1,239 @@
+"""Typed training configuration: a dataclass, a YAML/JSON file, and command-line overrides.
+
+Precedence: dataclass defaults < ``--method`` / ``--dataset`` presets < config file < CLI flags.
+Fields left ``None`` are filled by :meth:`TrainConfig.resolve` from the method preset
+(:data:`METHOD_PRESETS`) and the dataset preset (:data:`DATASET_PRESETS`); NYU's preset is the
+paper's schedule (288x384, batch 12, Adam 1e-4, 20 epochs, lr x0.1 after epoch 15).
+
+The prior terms (``head="planar"``, ``smoothness="planar"``, ``w_pc``, ``w_lc``,
+``num_plane_sets``, ``num_line_sets``) are plain settings here; the baseline does not implement
+them, a prior plugin (the PLNet adapter) reads them in its hooks.
+
+Example:
+    >>> cfg = TrainConfig(method="baseline", dataset="nyu").resolve()
+    >>> (cfg.head, cfg.photometric, cfg.w_smooth, cfg.batch_size, cfg.height, cfg.width)
+    ('disparity', 'min', 0.001, 12, 288, 384)
+"""
+
+import argparse
+import dataclasses
+import json
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+METHODS = ("baseline", "plnet")
+DATASETS = ("synthetic", "nyu", "folder")
+HEADS = ("disparity", "planar")
+SMOOTHNESS = ("none", "disparity", "planar")
+PHOTOMETRIC = ("sum", "min")
+
+#: what ``--method`` sets for the fields left ``None``
+METHOD_PRESETS: dict[str, dict[str, Any]] = {
+    # Monodepth2 single-scale: sigmoid disparity, L_ds 0.001, per-pixel min + auto-mask.
+    "baseline": {"head": "disparity", "smoothness": "disparity", "w_smooth": 0.001, "photometric": "min",
+                 "w_pc": 0.0, "w_lc": 0.0},
+    # PLNet (Tab. 3 row l): planar coefficients, L_cos 0.2/2^s, L_pc 2.0, L_lc 0.5, summed L_pe.
+    "plnet": {"head": "planar", "smoothness": "planar", "w_smooth": 0.2, "photometric": "sum",
+              "w_pc": 2.0, "w_lc": 0.5},
+}
+
+#: what ``--dataset`` sets for the fields left ``None``
+DATASET_PRESETS: dict[str, dict[str, Any]] = {
+    "nyu": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 10},
+    "folder": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 1},
+    "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 4, "lr_decay_epochs": [3], "frame_step": 1},
+}
+
+
+def _opt(default: Any, help: str, choices: tuple | None = None, **extra: Any) -> Any:
+    meta = {"help": help, "choices": choices, **extra}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass
+class TrainConfig:
+    """Every setting of a training run (see ``plnet train --help`` for one line per field)."""
+
+    # data
+    dataset: str = _opt("synthetic", "dataset reader", DATASETS)
+    data: Optional[str] = _opt(None, "dataset root; default for synthetic: generated on first use into $PLNET_CACHE")
+    height: Optional[int] = _opt(None, "training height (multiple of 32; dataset preset)")
+    width: Optional[int] = _opt(None, "training width (multiple of 32; dataset preset)")
+    frames: int = _opt(3, "frames per sample: 3 (0, -k, +k) or 5 (0, -2k, -k, +k, +2k)", (3, 5))
+    frame_step: Optional[int] = _opt(None, "k, the source frame offset in raw frames (NYU: 10)")
+    augment: bool = _opt(True, "flip + colour-jitter augmentation")
+    num_workers: int = _opt(0, "DataLoader worker processes")
+    # model
+    method: str = _opt("plnet", "preset for head, smoothness, photometric and prior weights", METHODS)
+    num_layers: int = _opt(18, "ResNet depth of the depth and pose encoders", (18, 34, 50))
+    pretrained: Optional[str] = _opt(None, "local ImageNet ResNet state dict (never downloaded)")
+    scales: list[int] = _opt([0], "decoder scales trained (PLNet: 0 only; Monodepth2: 0 1 2 3)", nargs="+")
+    head: Optional[str] = _opt(None, "depth head: sigmoid disparity or planar coefficients", HEADS)
+    min_depth: float = _opt(0.1, "disparity head range, metres")
+    max_depth: float = _opt(10.0, "disparity head range, metres")
+    modulation: bool = _opt(True, "planar head: angle-halving modulation (Eq. 8)")
+    # losses
+    photometric: Optional[str] = _opt(None, "sum over frames (PLNet) or per-pixel min + auto-mask (Monodepth2)", PHOTOMETRIC)
+    alpha: float = _opt(0.85, "SSIM weight in the photometric error")
+    smoothness: Optional[str] = _opt(None, "smoothness term: none, L_ds on disparity, L_cos on coefficients", SMOOTHNESS)
+    w_smooth: Optional[float] = _opt(None, "smoothness weight at scale 0 (divided by 2^s)")
+    w_pc: Optional[float] = _opt(None, "plane consistency L_pc weight (0 = off)")
+    w_lc: Optional[float] = _opt(None, "line consistency L_lc weight (0 = off)")
+    num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
+    num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
+    prior_cache: bool = _opt(True, "read/write prior label maps next to the images")
+    # optimisation
+    batch_size: Optional[int] = _opt(None, "images per step (per process under DDP)")
+    lr: float = _opt(1e-4, "Adam learning rate")
+    epochs: Optional[int] = _opt(None, "epochs (dataset preset)")
+    lr_decay_epochs: Optional[list[int]] = _opt(None, "epochs after which lr is multiplied by lr_gamma", nargs="+")
+    lr_gamma: float = _opt(0.1, "lr decay factor")
+    max_steps: Optional[int] = _opt(None, "stop after this many steps (overrides epochs)")
+    seed: int = _opt(0, "seed of every random draw (data order, augmentation, keysets, init)")
+    device: str = _opt("auto", "cpu, cuda, cuda:N or auto")
+    amp: bool = _opt(False, "mixed precision (CUDA only)")
+    max_nonfinite: int = _opt(10, "stop after this many non-finite losses in a row")
+    # run
+    out: Optional[str] = _opt(None, "run folder (default runs/<method>)")
+    save_every: int = _opt(500, "checkpoint every N steps (plus at the end)")
+    log_every: int = _opt(10, "log scalars every N steps")
+    tensorboard: bool = _opt(False, "also write TensorBoard event files")
+    progress: bool = _opt(True, "show a progress bar")
+    plugins: list[str] = _opt([], "extra plugin modules to register", action="append", flag="--plugin")
+    entry_points: bool = _opt(True, "load plugins of the 'plnet_plugin' entry-point group")
+
+    def resolve(self) -> "TrainConfig":
+        """A copy with ``None`` fields filled from the presets, validated.
+
+        Raises:
+            ValueError: an unknown method/dataset/choice, or an inconsistent setting.
+        """
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.dataset not in DATASETS:
+            raise ValueError(f"dataset must be one of {DATASETS}, got {self.dataset!r}")
+        values = dataclasses.asdict(self)
+        for preset in (METHOD_PRESETS[self.method], DATASET_PRESETS[self.dataset]):
+            for key, value in preset.items():
+                if values[key] is None:
+                    values[key] = value
+        if values["out"] is None:
+            values["out"] = str(Path("runs") / self.method)
+        cfg = TrainConfig(**values)
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad field."""
+        for f in dataclasses.fields(self):
+            choices = f.metadata.get("choices")
+            value = getattr(self, f.name)
+            if choices and value is not None and value not in choices:
+                raise ValueError(f"{f.name} must be one of {choices}, got {value!r}")
+        for name in ("height", "width"):
+            value = getattr(self, name)
+            if value is not None and (value <= 0 or value % 32):
+                raise ValueError(f"{name} must be a positive multiple of 32, got {value}")
+        for name in ("batch_size", "epochs", "save_every", "log_every", "max_nonfinite", "frame_step"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise ValueError(f"{name} must be >= 1, got {value}")
+        if self.max_steps is not None and self.max_steps < 0:
+            raise ValueError(f"max_steps must be >= 0, got {self.max_steps}")
+        if not self.scales or any(s not in (0, 1, 2, 3) for s in self.scales):
+            raise ValueError(f"scales must be a non-empty subset of 0..3, got {self.scales}")
+        for name in ("w_smooth", "w_pc", "w_lc"):
+            value = getattr(self, name)
+            if value is not None and value < 0:
+                raise ValueError(f"{name} must be >= 0, got {value}")
+        if self.num_workers < 0:
+            raise ValueError(f"num_workers must be >= 0, got {self.num_workers}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (JSON/YAML serialisable, storable in a ``weights_only`` checkpoint)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "TrainConfig":
+        """Build from a dict; unknown keys raise ValueError (hyphens are accepted for underscores)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        clean = {str(k).replace("-", "_"): v for k, v in values.items()}
+        unknown = sorted(set(clean) - names)
+        if unknown:
+            raise ValueError(f"unknown config keys {unknown}; valid keys: {sorted(names)}")
+        return cls(**clean)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> "TrainConfig":
+        """Read a ``.yaml``/``.yml`` or ``.json`` file holding a mapping of field names."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"config file {str(path)!r} not found")
+        text = path.read_text()
+        if path.suffix.lower() in (".yaml", ".yml"):
+            import yaml
+
+            values = yaml.safe_load(text) or {}
+        elif path.suffix.lower() == ".json":
+            values = json.loads(text)
+        else:
+            raise ValueError(f"config file must end in .yaml, .yml or .json, got {str(path)!r}")
+        if not isinstance(values, dict):
+            raise ValueError(f"config file {str(path)!r} must hold a mapping, got {type(values).__name__}")
+        return cls.from_dict(values)
+
+    def save(self, path: str | Path) -> None:
+        """Write the config as YAML (``.yaml``/``.yml``) or JSON (otherwise)."""
+        path = Path(path)
+        if path.suffix.lower() in (".yaml", ".yml"):
+            import yaml
+
+            path.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
+        else:
+            path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+
+
+def _field_type(f: dataclasses.Field) -> type:
+    hint = typing.get_type_hints(TrainConfig)[f.name]
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    if typing.get_origin(hint) is list:
+        return typing.get_args(hint)[0]
+    if args:
+        inner = args[0]
+        return typing.get_args(inner)[0] if typing.get_origin(inner) is list else inner
+    return hint
+
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """One ``--flag`` per :class:`TrainConfig` field; defaults are ``SUPPRESS`` so only the flags
+    given on the command line override the file and the presets (see :func:`config_from_args`)."""
+    for f in dataclasses.fields(TrainConfig):
+        meta = f.metadata
+        flag = meta.get("flag") or "--" + f.name.replace("_", "-")
+        kind = _field_type(f)
+        kwargs: dict[str, Any] = {"dest": f.name, "default": argparse.SUPPRESS, "help": meta["help"]}
+        if kind is bool:
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, **kwargs)
+            continue
+        kwargs["type"] = kind
+        if meta.get("choices"):
+            kwargs["choices"] = meta["choices"]
+        if meta.get("nargs"):
+            kwargs["nargs"] = meta["nargs"]
+        if meta.get("action"):
+            kwargs["action"] = meta["action"]
+        parser.add_argument(flag, **kwargs)
+
+
+def config_from_args(args: argparse.Namespace, config_file: str | Path | None = None) -> TrainConfig:
+    """Dataclass defaults, then ``config_file``, then the flags present in ``args``; resolved."""
+    values = TrainConfig.from_file(config_file).to_dict() if config_file else TrainConfig().to_dict()
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    for key, value in vars(args).items():
+        if key in names:
+            values[key] = value
+    return TrainConfig.from_dict(values).resolve()

@@ -1,0 +1,476 @@
+"""The training loop of the bundled baseline: data, model, hooks, logging, checkpoints, DDP, AMP.
+
+One step (see :mod:`plnet_plugin.baseline.hookspec` for the hooks): the batch goes to the device
+(``plnet_on_batch``), the depth net sees the colour-jittered target frame and the pose net the
+jittered frame pairs; for every scale the depth (upsampled to the input resolution) warps the
+un-jittered source frames into the target view (``plnet_after_geometry``), and the photometric,
+smoothness and extra loss hooks return named weighted terms; the total is their sum averaged over
+scales. A non-finite total skips the optimiser step (with a warning and a counter) and
+``max_nonfinite`` in a row stop the run.
+
+Reproducibility: the data order comes from :class:`ResumableSampler` (a permutation per epoch
+from the seed, sharded over DDP ranks, restartable mid-epoch), the dataset's augmentation is
+seeded by (seed, epoch, index), and every other random draw uses RNGs whose states are saved in
+the checkpoint, so a resumed run on CPU with ``num_workers=0`` repeats the uninterrupted run
+exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import warnings
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.distributed as dist
+import torch.nn.functional as F
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from plnet_plugin.baseline.checkpoint import (
+    REQUIRED_KEYS,
+    CheckpointError,
+    load_checkpoint,
+    load_state,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
+from plnet_plugin.baseline.config import TrainConfig
+from plnet_plugin.baseline.model import build_sfm_model
+from plnet_plugin.baseline.plugins import PrepareSample, make_plugin_manager, plugin_names
+from plnet_plugin.baseline.view_synthesis import warp_source
+from plnet_plugin.geometry import pixel_rays
+
+#: config fields that change the network or the meaning of its weights; a resume must match them
+ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frames", "modulation", "min_depth", "max_depth")
+
+
+class NonFiniteLossError(RuntimeError):
+    """Raised when ``max_nonfinite`` consecutive steps had a non-finite loss."""
+
+
+class ResumableSampler(Sampler[int]):
+    """A seeded permutation per epoch, sharded over ranks, that can start mid-epoch.
+
+    Args:
+        length: dataset size.
+        seed: base seed; epoch e uses ``torch.Generator().manual_seed(seed + e)``.
+        rank, world_size: DDP shard (rank r takes positions r, r + world_size, ... of the
+            permutation, padded by wrapping so every rank has the same number of samples).
+        shuffle: permute (True) or keep the dataset order.
+
+    ``set_epoch(epoch, start=k)`` makes the next iteration yield the shard from position ``k``
+    (in samples) on, which is how a resumed run continues its epoch.
+
+    Example:
+        >>> s = ResumableSampler(6, seed=0)
+        >>> s.set_epoch(0); full = list(s)
+        >>> s.set_epoch(0, start=2); list(s) == full[2:]
+        True
+    """
+
+    def __init__(self, length: int, seed: int = 0, rank: int = 0, world_size: int = 1, shuffle: bool = True):
+        if length < 1:
+            raise ValueError(f"the dataset is empty (length {length})")
+        if not 0 <= rank < world_size:
+            raise ValueError(f"need 0 <= rank < world_size, got rank={rank}, world_size={world_size}")
+        self.length, self.seed, self.rank, self.world_size, self.shuffle = length, seed, rank, world_size, shuffle
+        self.epoch, self.start = 0, 0
+        self.per_rank = math.ceil(length / world_size)
+
+    def set_epoch(self, epoch: int, start: int = 0) -> None:
+        self.epoch, self.start = int(epoch), int(start)
+
+    def indices(self) -> list[int]:
+        """This rank's indices of the current epoch, from position 0."""
+        if self.shuffle:
+            order = torch.randperm(self.length, generator=torch.Generator().manual_seed(self.seed + self.epoch))
+        else:
+            order = torch.arange(self.length)
+        total = self.per_rank * self.world_size
+        order = torch.cat([order, order[: total - self.length]]) if total > self.length else order
+        return order[self.rank :: self.world_size].tolist()
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self.indices()[self.start :])
+
+    def __len__(self) -> int:
+        return self.per_rank - self.start
+
+
+def _seed_worker(worker_id: int) -> None:
+    seed = torch.initial_seed() % 2**32
+    np.random.seed(seed)
+    import random
+
+    random.seed(seed)
+
+
+def default_data_root(config: TrainConfig) -> Path:
+    """Where ``plnet train`` keeps the generated synthetic set: ``$PLNET_CACHE`` or ``~/.cache/plnet_plugin``."""
+    cache = Path(os.environ.get("PLNET_CACHE", Path.home() / ".cache" / "plnet_plugin"))
+    return cache / "synthetic" / "default"
+
+
+def build_dataset(config: TrainConfig, prepare: Callable[[dict], None] | None) -> Dataset:
+    """The training dataset of ``config.dataset`` (readers of :mod:`plnet_plugin.data`).
+
+    For ``synthetic`` without ``config.data`` the embedded synthetic set is generated on first use
+    into :func:`default_data_root`.
+    """
+    from plnet_plugin import data
+
+    kwargs = dict(
+        height=config.height, width=config.width, frames=config.frames, augment=config.augment,
+        prepare=prepare, seed=config.seed,
+    )
+    if config.frame_step is not None:
+        kwargs["frame_step"] = config.frame_step
+    if config.dataset == "synthetic":
+        root = Path(config.data) if config.data else default_data_root(config)
+        if config.data is None and not (root / "train").is_dir():
+            data.write_synthetic_dataset(root)
+        return data.SyntheticIndoor(root, "train", **kwargs)
+    if config.data is None:
+        raise ValueError(f"--data is required for dataset {config.dataset!r}")
+    reader = {"nyu": data.NYUDepthV2Train, "folder": data.FolderVideo}[config.dataset]
+    return reader(config.data, **kwargs)
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` -> the local CUDA device (``LOCAL_RANK`` under torchrun) when available, else CPU."""
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    device = torch.device(name)
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"device {name!r} requested but CUDA is not available")
+        if device.index is None:
+            device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
+        torch.cuda.set_device(device)
+    return device
+
+
+class Trainer:
+    """Train the depth and pose networks of a resolved :class:`TrainConfig`.
+
+    Args:
+        config: the run's settings (resolved here if it is not yet).
+        make_dataset: ``make_dataset(prepare) -> Dataset`` returning samples in the layout of
+            ``docs/architecture.md``; default :func:`build_dataset` from ``config.dataset``.
+        plugins: extra plugin objects or module names (besides ``config.plugins``).
+        resume: checkpoint to continue from (``"last"``: ``<out>/checkpoints/last.pt``).
+
+    Example:
+        >>> trainer = Trainer(TrainConfig(max_steps=2, out="runs/x"))   # doctest: +SKIP
+        >>> summary = trainer.train()                                    # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        make_dataset: Callable[[Callable[[dict], None]], Dataset] | None = None,
+        plugins: tuple = (),
+        resume: str | Path | None = None,
+    ):
+        self.cfg = cfg = config.resolve()
+        self.world_size = int(os.environ.get("WORLD_SIZE", 1))
+        self.rank = int(os.environ.get("RANK", 0))
+        self.device = resolve_device(cfg.device)
+        if self.world_size > 1 and not dist.is_initialized():
+            backend = "nccl" if self.device.type == "cuda" else "gloo"
+            dist.init_process_group(backend, device_id=self.device if self.device.type == "cuda" else None)
+        self.is_main = self.rank == 0
+        if cfg.amp and self.device.type != "cuda":
+            raise ValueError(f"--amp needs a CUDA device, got device {str(self.device)!r}")
+        self.out = Path(cfg.out)
+        self.ckpt_dir = self.out / "checkpoints"
+
+        torch.manual_seed(cfg.seed)
+        np.random.seed(cfg.seed % 2**32)
+        import random
+
+        random.seed(cfg.seed)
+        self.pm = make_plugin_manager(list(cfg.plugins) + list(plugins), cfg.entry_points)
+        prepare = PrepareSample(cfg, self.pm, cfg.plugins, cfg.entry_points)
+        self.dataset = (make_dataset or (lambda p: build_dataset(cfg, p)))(prepare)
+        self.sampler = ResumableSampler(len(self.dataset), cfg.seed, self.rank, self.world_size)
+        self.steps_per_epoch = self.sampler.per_rank // cfg.batch_size
+        if self.steps_per_epoch < 1:
+            raise ValueError(
+                f"batch_size {cfg.batch_size} is larger than the {self.sampler.per_rank} samples per process "
+                f"of a dataset of {len(self.dataset)}"
+            )
+        self.total_steps = cfg.max_steps if cfg.max_steps is not None else cfg.epochs * self.steps_per_epoch
+
+        self.model = build_sfm_model(cfg, self.pm).to(self.device)
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
+        milestones = [e * self.steps_per_epoch for e in (cfg.lr_decay_epochs or [])]
+        self.scheduler = torch.optim.lr_scheduler.MultiStepLR(self.optimizer, milestones, gamma=cfg.lr_gamma)
+        self.scaler = torch.amp.GradScaler("cuda", enabled=cfg.amp)
+        self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed)
+        self.loader_generator = torch.Generator()
+        self.step = 0
+        self.nonfinite_total = 0
+        self.nonfinite_streak = 0
+        if resume is not None:
+            self.resume(self.ckpt_dir / "last.pt" if str(resume) == "last" else Path(resume))
+        self.ddp_model = self.model
+        if self.world_size > 1:
+            self.ddp_model = torch.nn.parallel.DistributedDataParallel(
+                self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None
+            )
+
+    # ------------------------------------------------------------------ checkpoints
+    def state(self) -> dict[str, Any]:
+        """The checkpoint payload of the current step (see :mod:`~plnet_plugin.baseline.checkpoint`)."""
+        epoch, position = divmod(self.step, self.steps_per_epoch)
+        return {
+            "step": self.step,
+            "epoch": epoch,
+            "config": self.cfg.to_dict(),
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+            "scaler": self.scaler.state_dict(),
+            "rng": rng_state({"train": self.generator}),
+            "sampler": {"epoch": epoch, "position": position * self.cfg.batch_size, "seed": self.cfg.seed},
+            "plugins": plugin_names(self.pm),
+            "nonfinite": {"total": self.nonfinite_total, "streak": self.nonfinite_streak},
+        }
+
+    def save(self, name: str = "last.pt") -> Path | None:
+        """Write a checkpoint atomically on rank 0 (other ranks return None)."""
+        if not self.is_main:
+            return None
+        return save_checkpoint(self.state(), self.ckpt_dir / name)
+
+    def resume(self, path: Path) -> None:
+        """Continue from ``path``: weights, optimiser, scheduler, RNG states and data position.
+
+        Raises:
+            CheckpointError: missing/corrupt file, or a checkpoint of a different architecture.
+        """
+        ckpt = load_checkpoint(path, self.device, required=REQUIRED_KEYS)
+        stored = ckpt["config"]
+        diff = {k: (stored.get(k), getattr(self.cfg, k)) for k in ARCHITECTURE_FIELDS if stored.get(k) != getattr(self.cfg, k)}
+        if diff:
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} is incompatible with this run: "
+                + ", ".join(f"{k}: checkpoint {a!r} vs run {b!r}" for k, (a, b) in diff.items())
+            )
+        load_state(self.model, ckpt["model"], "model", path)
+        try:
+            self.optimizer.load_state_dict(ckpt["optimizer"])
+            self.scheduler.load_state_dict(ckpt["scheduler"])
+            if "scaler" in ckpt:
+                self.scaler.load_state_dict(ckpt["scaler"])
+        except (ValueError, KeyError, RuntimeError) as exc:
+            raise CheckpointError(f"checkpoint {str(path)!r}: optimiser/scheduler state does not fit: {exc}") from exc
+        self.step = int(ckpt["step"])
+        self.nonfinite_total = int(ckpt.get("nonfinite", {}).get("total", 0))
+        self.nonfinite_streak = int(ckpt.get("nonfinite", {}).get("streak", 0))
+        set_rng_state(ckpt["rng"], {"train": self.generator})
+
+    # ------------------------------------------------------------------ one step
+    def to_device(self, batch: dict[str, Any]) -> dict[str, Any]:
+        return {k: v.to(self.device, non_blocking=True) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+
+    def compute_losses(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, torch.Tensor], dict[int, dict]]:
+        """Forward pass and loss terms of one device batch.
+
+        Returns:
+            ``(total, terms, outputs)``: the scalar loss, ``{name: term averaged over scales}``,
+            and ``{scale: outputs dict}`` (see ``plnet_after_geometry``).
+        """
+        cfg, hook = self.cfg, self.pm.hook
+        color, color_aug, K = batch["color"], batch["color_aug"], batch["K"].float()
+        offsets = batch["offsets"][0].tolist()
+        with torch.autocast(self.device.type, dtype=torch.float16, enabled=cfg.amp):
+            heads, poses = self.ddp_model(color_aug, K, offsets)
+        if cfg.amp:
+            heads = {s: {k: v.float() for k, v in h.items()} for s, h in heads.items()}
+            poses = poses.float()
+        B, S = color.shape[0], color.shape[1] - 1
+        H, W = color.shape[-2:]
+        target, sources = color[:, 0], color[:, 1:]
+        rays = pixel_rays(K, H, W)
+        terms: dict[str, torch.Tensor] = {}
+        outputs: dict[int, dict] = {}
+        for s in cfg.scales:
+            head = heads[s]
+            depth = head["depth"]
+            if depth.shape[-2:] != (H, W):
+                depth = F.interpolate(depth, (H, W), mode="bilinear", align_corners=False)
+            warped, _ = warp_source(
+                sources.flatten(0, 1), depth.repeat_interleave(S, 0), poses.flatten(0, 1), K.repeat_interleave(S, 0)
+            )
+            out = {"head": head, "depth": depth, "rays": rays, "points": depth * rays,
+                   "warped": warped.view(B, S, *warped.shape[1:]), "poses": poses, "K": K}
+            hook.plnet_after_geometry(outputs=out, batch=batch, scale=s, config=cfg)
+            image_s = target if head["disp"].shape[-2:] == (H, W) else F.interpolate(target, head["disp"].shape[-2:], mode="area")
+            scale_terms: dict[str, torch.Tensor] = {}
+            photometric = hook.plnet_photometric_loss(target=target, warped=out["warped"], sources=sources, scale=s, config=cfg)
+            smooth = hook.plnet_smoothness_loss(head=head, image=image_s, scale=s, config=cfg)
+            if photometric is None or smooth is None:
+                what = "photometric" if photometric is None else f"smoothness {cfg.smoothness!r}"
+                raise ValueError(f"no plugin implements the {what} term; plugins: {plugin_names(self.pm)}")
+            for group in [photometric, smooth, *hook.plnet_extra_losses(outputs=out, batch=batch, scale=s, config=cfg)]:
+                for name, value in group.items():
+                    if name in scale_terms:
+                        raise ValueError(f"loss term {name!r} is returned by two hook implementations")
+                    scale_terms[name] = value
+            for name, value in scale_terms.items():
+                terms[name] = terms.get(name, 0.0) + value / len(cfg.scales)
+            outputs[s] = out
+        total = sum(terms.values())
+        return total, terms, outputs
+
+    def train_step(self, batch: dict[str, Any]) -> dict[str, float]:
+        """One optimiser step on a CPU batch; returns the step's scalars (``loss``, ``loss/<term>``).
+
+        A non-finite loss leaves the weights, the optimiser state and the BatchNorm statistics as
+        they were (the buffers are restored from a copy taken before the forward pass).
+
+        Raises:
+            NonFiniteLossError: ``max_nonfinite`` consecutive non-finite losses.
+        """
+        self.model.train()
+        batch = self.to_device(batch)
+        self.pm.hook.plnet_on_batch(batch=batch, config=self.cfg, generator=self.generator)
+        self.optimizer.zero_grad(set_to_none=True)
+        buffers = [b.detach().clone() for b in self.model.buffers()]
+        total, terms, outputs = self.compute_losses(batch)
+        finite = torch.isfinite(total.detach()).float()
+        if self.world_size > 1:
+            dist.all_reduce(finite, op=dist.ReduceOp.MIN)
+        scalars = {"loss": float(total.detach())}
+        scalars.update({f"loss/{k}": float(v.detach()) for k, v in terms.items()})
+        if finite.item() < 1:
+            with torch.no_grad():
+                for buffer, saved in zip(self.model.buffers(), buffers):
+                    buffer.copy_(saved)
+            self.nonfinite_total += 1
+            self.nonfinite_streak += 1
+            warnings.warn(
+                f"step {self.step + 1}: non-finite loss ({', '.join(f'{k}={v}' for k, v in scalars.items())}); "
+                f"step skipped ({self.nonfinite_streak} in a row, {self.nonfinite_total} in total)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            if self.nonfinite_streak >= self.cfg.max_nonfinite:
+                raise NonFiniteLossError(
+                    f"{self.nonfinite_streak} consecutive non-finite losses (max_nonfinite={self.cfg.max_nonfinite}); "
+                    "stopping. Lower the learning rate, check the data, or try without --amp."
+                )
+            with warnings.catch_warnings():  # the schedule follows the step count, skipped or not
+                warnings.filterwarnings("ignore", message="Detected call of `lr_scheduler.step", category=UserWarning)
+                self.scheduler.step()
+        else:
+            self.nonfinite_streak = 0
+            self.scaler.scale(total).backward()
+            self.scaler.step(self.optimizer)
+            self.scaler.update()
+            self.scheduler.step()
+        self.step += 1
+        self._last_images = {"color": batch["color"][:, 0].detach().cpu(), "depth": outputs[self.cfg.scales[0]]["depth"].detach().cpu()}
+        scalars["nonfinite_skipped"] = float(self.nonfinite_total)
+        return scalars
+
+    # ------------------------------------------------------------------ loop
+    def make_loader(self, epoch: int, start_step: int) -> DataLoader:
+        """The DataLoader of ``epoch`` starting at step ``start_step`` of that epoch."""
+        self.sampler.set_epoch(epoch, start=start_step * self.cfg.batch_size)
+        if hasattr(self.dataset, "set_epoch"):
+            self.dataset.set_epoch(epoch)
+        self.loader_generator.manual_seed(self.cfg.seed * 100003 + epoch)
+        return DataLoader(
+            self.dataset,
+            batch_size=self.cfg.batch_size,
+            sampler=self.sampler,
+            drop_last=True,
+            num_workers=self.cfg.num_workers,
+            worker_init_fn=_seed_worker,
+            generator=self.loader_generator,
+            pin_memory=self.device.type == "cuda",
+        )
+
+    def train(self) -> dict[str, Any]:
+        """Run until ``total_steps``; returns a summary (final step, last scalars, run folder).
+
+        Rank 0 writes ``<out>/config.yaml``, ``<out>/metrics.jsonl`` (one JSON object per logged
+        step), TensorBoard events under ``<out>/tensorboard`` (``--tensorboard``), and checkpoints
+        ``<out>/checkpoints/last.pt`` (every ``save_every`` steps and at the end) plus
+        ``step_<N>.pt`` copies every ``save_every`` steps.
+        """
+        cfg = self.cfg
+        writer = None
+        if self.is_main:
+            self.out.mkdir(parents=True, exist_ok=True)
+            cfg.save(self.out / "config.yaml")
+            if cfg.tensorboard:
+                from torch.utils.tensorboard import SummaryWriter
+
+                writer = SummaryWriter(self.out / "tensorboard")
+        from tqdm import tqdm
+
+        bar = tqdm(total=self.total_steps, initial=self.step, disable=not (cfg.progress and self.is_main),
+                   dynamic_ncols=True, desc=f"train {cfg.method}")
+        metrics = open(self.out / "metrics.jsonl", "a") if self.is_main else None
+        scalars: dict[str, float] = {}
+        rate = None
+        try:
+            while self.step < self.total_steps:
+                epoch, position = divmod(self.step, self.steps_per_epoch)
+                for batch in self.make_loader(epoch, position):
+                    tic = time.perf_counter()
+                    scalars = self.train_step(batch)
+                    seconds = time.perf_counter() - tic
+                    images = cfg.batch_size * self.world_size / max(seconds, 1e-9)
+                    rate = images if rate is None else 0.9 * rate + 0.1 * images
+                    scalars.update(lr=self.scheduler.get_last_lr()[0], images_per_s=rate, epoch=float(epoch))
+                    bar.update(1)
+                    bar.set_postfix({k.split("/")[-1]: f"{v:.4g}" for k, v in scalars.items() if k.startswith("loss")} | {"img/s": f"{rate:.1f}"})
+                    last = self.step >= self.total_steps
+                    if self.is_main and (self.step % cfg.log_every == 0 or last):
+                        metrics.write(json.dumps({"step": self.step, **scalars}) + "\n")
+                        metrics.flush()
+                        if writer is not None:
+                            for name, value in scalars.items():
+                                writer.add_scalar(name, value, self.step)
+                        self.pm.hook.plnet_log(step=self.step, scalars=scalars, images=self._last_images, config=cfg)
+                    if self.step % cfg.save_every == 0 and not last:
+                        self.save()
+                        self.save(f"step_{self.step:07d}.pt")
+                    if last:
+                        break
+            self.save()
+        finally:
+            bar.close()
+            if metrics is not None:
+                metrics.close()
+            if writer is not None:
+                writer.close()
+        return {"step": self.step, "scalars": scalars, "out": str(self.out), "nonfinite_skipped": self.nonfinite_total}
+
+    @torch.no_grad()
+    def evaluate(self, loader) -> dict[str, float]:
+        """Average of the ``plnet_evaluate`` results over a loader of sample dicts (full resolution)."""
+        self.model.eval()
+        sums: dict[str, float] = {}
+        batches = 0
+        for batch in loader:
+            batch = self.to_device(batch)
+            image = batch["color"][:, 0] if batch["color"].ndim == 5 else batch["color"]
+            depth = self.model.depth(image, batch["K"].float())[0]["depth"]
+            for result in self.pm.hook.plnet_evaluate(depth=depth, K=batch["K"], batch=batch, config=self.cfg):
+                for name, value in result.items():
+                    sums[name] = sums.get(name, 0.0) + float(value)
+            batches += 1
+        return {k: v / max(batches, 1) for k, v in sums.items()}

@@ -1,0 +1,82 @@
+"""The PLNet adapter, loaded through the entry point: planar head, L_cos, L_pc, L_lc, ablation flags."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from plnet_plugin.baseline.config import TrainConfig
+from plnet_plugin.baseline.plugins import make_plugin_manager, plugin_names
+from plnet_plugin.baseline.trainer import Trainer
+from plnet_plugin.head import PlanarHead
+from test_trainer import tiny_config, write_tiny_video
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory):
+    return write_tiny_video(tmp_path_factory.mktemp("video"))
+
+
+def test_adapter_is_registered_by_the_entry_point_group():
+    pm = make_plugin_manager()
+    assert "plnet" in plugin_names(pm)
+    assert plugin_names(make_plugin_manager(entry_points=False)) == ["baseline"]
+
+
+def test_plnet_run_uses_the_planar_head_and_lowers_its_loss(tmp_path, video):
+    cfg = tiny_config(tmp_path, video, method="plnet", augment=False, lr=1e-3, num_plane_sets=64, num_line_sets=32)
+    trainer = Trainer(cfg)
+    assert isinstance(trainer.model.depth.decoder.heads["0"], PlanarHead)
+    batch = next(iter(trainer.make_loader(0, 0)))
+    assert batch["plane_labels"].shape == (2, 64, 64) and int(batch["plane_labels"].max()) > 0
+    first = trainer.train_step(batch)
+    assert set(first) >= {"loss/L_pe", "loss/L_cos", "loss/L_pc", "loss/L_lc"}
+    assert first["loss/L_pc"] > 0
+    for _ in range(5):
+        last = trainer.train_step(batch)
+    assert last["loss"] < 0.8 * first["loss"]
+
+
+@pytest.mark.parametrize(
+    "flags, terms",
+    [
+        (dict(method="baseline", smoothness="none"), {"L_pe"}),  # Tab. 3 (a)
+        (dict(method="baseline", photometric="sum", w_pc=2.0), {"L_pe", "L_ds", "L_pc"}),  # (c)
+        (dict(method="baseline", photometric="sum", w_pc=2.0, w_lc=0.5), {"L_pe", "L_ds", "L_pc", "L_lc"}),  # (d)
+        (dict(method="plnet", smoothness="none", w_pc=0, w_lc=0), {"L_pe"}),  # (e)
+        (dict(method="plnet", w_pc=0), {"L_pe", "L_cos", "L_lc"}),  # (j)
+    ],
+)
+def test_ablation_rows_select_exactly_their_terms(tmp_path, video, flags, terms):
+    cfg = tiny_config(tmp_path, video, num_plane_sets=16, num_line_sets=8, **flags)
+    trainer = Trainer(cfg)
+    batch = trainer.to_device(next(iter(trainer.make_loader(0, 0))))
+    trainer.pm.hook.plnet_on_batch(batch=batch, config=trainer.cfg, generator=trainer.generator)
+    _, got, outputs = trainer.compute_losses(batch)
+    assert set(got) == terms
+    head_type = PlanarHead if trainer.cfg.head == "planar" else torch.nn.Module
+    assert isinstance(trainer.model.depth.decoder.heads["0"], head_type)
+    assert ("plane_labels" in batch) == bool(trainer.cfg.w_pc or trainer.cfg.w_lc)
+
+
+def test_planar_smoothness_needs_the_planar_head(tmp_path, video):
+    cfg = tiny_config(tmp_path, video, method="baseline", smoothness="planar")
+    trainer = Trainer(cfg)
+    with pytest.raises(ValueError, match="needs the planar head"):
+        trainer.train_step(next(iter(trainer.make_loader(0, 0))))
+
+
+def test_planar_head_without_the_adapter_is_a_clear_error(tmp_path, video):
+    cfg = tiny_config(tmp_path, video, method="plnet", entry_points=False)
+    with pytest.raises(ValueError, match="no plugin builds a depth head of type head='planar'"):
+        Trainer(cfg)
+
+
+def test_method_presets_resolve_to_the_paper_values():
+    plnet = TrainConfig(method="plnet").resolve()
+    assert (plnet.head, plnet.smoothness, plnet.w_smooth, plnet.w_pc, plnet.w_lc, plnet.photometric) == (
+        "planar", "planar", 0.2, 2.0, 0.5, "sum",
+    )
+    assert (plnet.num_plane_sets, plnet.num_line_sets, plnet.scales) == (512, 128, [0])
+    override = TrainConfig(method="plnet", w_lc=0.0).resolve()
+    assert override.w_lc == 0.0 and override.w_pc == 2.0

@@ -1,0 +1,172 @@
+"""The training loop: losses go down, exact resume, checkpoint errors, the non-finite guard."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from plnet_plugin.baseline.checkpoint import CheckpointError, load_checkpoint, load_depth_model
+from plnet_plugin.baseline.config import TrainConfig
+from plnet_plugin.baseline.hookspec import hookimpl
+from plnet_plugin.baseline.trainer import NonFiniteLossError, ResumableSampler, Trainer
+
+HEIGHT, WIDTH = 64, 64
+FOCAL = 40.0
+
+
+def write_tiny_video(root: Path, frames: int = 8, shift: int = 2, seed: int = 0) -> Path:
+    """A one-scene video in the design layout: a camera sliding sideways past a textured wall.
+
+    The wall is fronto-parallel, so each frame is the previous one shifted by ``shift`` pixels:
+    a real (if simple) structure-from-motion signal. Returns ``root``.
+    """
+    rng = np.random.default_rng(seed)
+    wide = WIDTH + shift * frames
+    texture = cv2.GaussianBlur(rng.uniform(0, 255, (HEIGHT, wide, 3)).astype(np.float32), (0, 0), 1.5)
+    texture = np.clip((texture - texture.mean()) * 3 + 128, 0, 255).astype(np.uint8)
+    scene = root / "train" / "scene_000"
+    (scene / "rgb").mkdir(parents=True)
+    for i in range(frames):
+        cv2.imwrite(str(scene / "rgb" / f"{i:06d}.png"), texture[:, i * shift : i * shift + WIDTH, ::-1])
+    cx, cy = (WIDTH - 1) / 2, (HEIGHT - 1) / 2
+    (scene / "intrinsics.txt").write_text(f"{FOCAL} {FOCAL} {cx} {cy} {WIDTH} {HEIGHT}\n")
+    return root
+
+
+def tiny_config(tmp_path: Path, data: Path, **overrides) -> TrainConfig:
+    values = dict(
+        dataset="synthetic", data=str(data), height=HEIGHT, width=WIDTH, frame_step=1, batch_size=2,
+        max_steps=4, out=str(tmp_path / "run"), progress=False, save_every=100, log_every=1,
+        augment=True, method="baseline", seed=0, device="cpu",
+    )
+    values.update(overrides)
+    return TrainConfig(**values)
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory) -> Path:
+    return write_tiny_video(tmp_path_factory.mktemp("video"))
+
+
+def weights(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def test_sampler_shards_cover_the_permutation_and_restart_mid_epoch():
+    shards = [ResumableSampler(10, seed=3, rank=r, world_size=2) for r in range(2)]
+    for s in shards:
+        s.set_epoch(1)
+    union = sorted(i for s in shards for i in s)
+    assert union == list(range(10))
+    full = list(shards[0])
+    shards[0].set_epoch(1, start=3)
+    assert list(shards[0]) == full[3:] and len(shards[0]) == 2
+    shards[0].set_epoch(2)
+    assert list(shards[0]) != full
+
+
+def test_baseline_overfits_two_samples(tmp_path, video):
+    cfg = tiny_config(tmp_path, video, max_steps=1, augment=False, lr=1e-3)
+    trainer = Trainer(cfg)
+    batch = next(iter(trainer.make_loader(0, 0)))
+    first = trainer.train_step(batch)
+    for _ in range(6):
+        last = trainer.train_step(batch)
+    assert set(first) >= {"loss", "loss/L_pe", "loss/L_ds"}
+    assert last["loss/L_pe"] < 0.8 * first["loss/L_pe"]
+
+
+def test_train_writes_logs_config_and_a_loadable_checkpoint(tmp_path, video):
+    trainer = Trainer(tiny_config(tmp_path, video, max_steps=3))
+    summary = trainer.train()
+    run = Path(summary["out"])
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == [1, 2, 3]
+    assert all(np.isfinite(r["loss"]) and r["images_per_s"] > 0 for r in rows)
+    assert TrainConfig.from_file(run / "config.yaml") == trainer.cfg
+    ckpt = load_checkpoint(run / "checkpoints" / "last.pt")
+    assert ckpt["step"] == 3 and ckpt["plugins"][0] == "baseline"
+    model, config = load_depth_model(run / "checkpoints" / "last.pt")
+    assert not model.training and (model.height, model.width) == (HEIGHT, WIDTH) and config == trainer.cfg
+    K = torch.tensor([[FOCAL, 0, 31.5], [0, FOCAL, 31.5], [0, 0, 1]])[None]
+    with torch.no_grad():
+        depth = model(torch.rand(1, 3, HEIGHT, WIDTH), K)[0]["depth"]
+        expected = trainer.model.depth.eval()(torch.rand(1, 3, HEIGHT, WIDTH).fill_(0.5), K)[0]["depth"]
+        again = model(torch.full((1, 3, HEIGHT, WIDTH), 0.5), K)[0]["depth"]
+    assert depth.shape == (1, 1, HEIGHT, WIDTH)
+    torch.testing.assert_close(again, expected)
+
+
+def test_resume_repeats_the_uninterrupted_run_exactly(tmp_path, video):
+    straight = Trainer(tiny_config(tmp_path / "a", video, max_steps=6, batch_size=2))
+    assert straight.steps_per_epoch == 3  # 7 targets, batch 2: the run crosses an epoch boundary
+    straight.train()
+    first = Trainer(tiny_config(tmp_path / "b", video, max_steps=3, batch_size=2))
+    first.train()
+    resumed = Trainer(tiny_config(tmp_path / "b", video, max_steps=6, batch_size=2), resume="last")
+    assert resumed.step == 3
+    resumed.train()
+    a, b = weights(straight.model), weights(resumed.model)
+    assert a.keys() == b.keys()
+    for key in a:
+        torch.testing.assert_close(a[key], b[key], rtol=0, atol=0, msg=key)
+
+
+def test_corrupt_and_incompatible_checkpoints_are_clear_errors(tmp_path, video):
+    trainer = Trainer(tiny_config(tmp_path, video, max_steps=1))
+    trainer.train()
+    last = trainer.ckpt_dir / "last.pt"
+    with pytest.raises(CheckpointError, match="incompatible.*head"):
+        Trainer(tiny_config(tmp_path, video, method="plnet", max_steps=2), resume="last")
+    with pytest.raises(CheckpointError, match="not found"):
+        Trainer(tiny_config(tmp_path, video), resume=tmp_path / "missing.pt")
+    data = last.read_bytes()
+    last.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        Trainer(tiny_config(tmp_path, video), resume="last")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_depth_model(last)
+    torch.save({"step": 1}, last)
+    with pytest.raises(CheckpointError, match="lacks"):
+        Trainer(tiny_config(tmp_path, video), resume="last")
+
+
+class PoisonLoss:
+    """A plugin whose extra term is NaN on chosen steps."""
+
+    def __init__(self, bad_steps):
+        self.bad_steps, self.calls = set(bad_steps), 0
+
+    @hookimpl
+    def plnet_extra_losses(self, outputs, batch, scale, config):
+        self.calls += 1
+        value = float("nan") if self.calls in self.bad_steps else 0.0
+        return {"L_poison": outputs["depth"].sum() * 0 + value}
+
+
+def test_nonfinite_loss_skips_the_step_and_stops_after_a_streak(tmp_path, video):
+    poison = PoisonLoss(bad_steps={2})
+    trainer = Trainer(tiny_config(tmp_path, video, max_steps=3), plugins=(poison,))
+    batch = next(iter(trainer.make_loader(0, 0)))
+    trainer.train_step(batch)
+    before = weights(trainer.model)
+    with pytest.warns(RuntimeWarning, match="non-finite loss"):
+        scalars = trainer.train_step(batch)
+    assert scalars["nonfinite_skipped"] == 1 and trainer.nonfinite_streak == 1
+    for key, value in weights(trainer.model).items():
+        assert torch.equal(value, before[key]), key
+    trainer.train_step(batch)
+    assert trainer.nonfinite_streak == 0 and trainer.nonfinite_total == 1
+
+    always = PoisonLoss(bad_steps=range(1, 100))
+    stopping = Trainer(tiny_config(tmp_path / "s", video, max_steps=10, max_nonfinite=3), plugins=(always,))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        with pytest.raises(NonFiniteLossError, match="3 consecutive"):
+            stopping.train()
