@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from test_priors_scenes import room_image
 
 from plnet_plugin.cli import main as plnet
 from plnet_plugin.priors import cache
@@ -20,7 +21,6 @@ from plnet_plugin.priors.cache import (
     read_label_png,
     write_label_png,
 )
-from test_priors_scenes import room_image
 
 
 def test_cache_paths_follow_the_dataset_layout(tmp_path):

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_priors_scenes import room_image
 
 import plnet_plugin as pp
 from plnet_plugin.priors.lines import create_line_detector, detect_segments
-from test_priors_scenes import room_image
 
 
 def point_segment_distance(px, py, segment):

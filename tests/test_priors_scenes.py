@@ -81,9 +81,29 @@ def room_image(seed: int = 0, height: int = 288, width: int = 384, noise: float 
     return np.clip(rgb, 0, 255).astype(np.uint8), surfaces, edges
 
 
+def region_overlap(a: np.ndarray, b: np.ndarray) -> float:
+    """How well the regions of ``a`` are matched in ``b`` (both (H, W) int, 0 = unlabelled).
+
+    Returns the area-weighted mean, over the regions of ``a`` (ids > 0), of their best
+    intersection-over-union with a region of ``b``; 1 when ``b`` has every region of ``a``.
+    """
+    na, nb = int(a.max()) + 1, int(b.max()) + 1
+    joint = np.bincount((a.astype(np.int64) * nb + b).ravel(), minlength=na * nb).reshape(na, nb)[1:, 1:]
+    area_a, area_b = np.bincount(a.ravel(), minlength=na)[1:], np.bincount(b.ravel(), minlength=nb)[1:]
+    iou = joint / np.maximum(area_a[:, None] + area_b[None, :] - joint, 1)
+    return float((iou.max(1, initial=0.0) * area_a).sum() / max(area_a.sum(), 1))
+
+
+def test_region_overlap_known_values():
+    a = np.array([[1, 1, 2, 2]])
+    assert region_overlap(a, a) == 1.0
+    assert region_overlap(a, np.array([[1, 1, 1, 1]])) == 0.5  # each half has IoU 1/2 with the whole
+    assert region_overlap(a, np.zeros_like(a)) == 0.0
+
+
 def test_room_image_is_deterministic_and_consistent():
     a, surfaces_a, edges_a = room_image(3)
-    b, surfaces_b, edges_b = room_image(3)
+    b, _, edges_b = room_image(3)
     assert a.dtype == np.uint8 and a.shape == (288, 384, 3)
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(edges_a, edges_b)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from test_priors_scenes import region_overlap, room_image
 
 import plnet_plugin as pp
 from plnet_plugin.priors.superpixels import relabel_by_area
-from test_priors_scenes import room_image
 
 
 def quadrants(height=288, width=384, noise=1.5, seed=0):
@@ -70,15 +70,6 @@ def test_relabel_by_area_keeps_label_zero_region_and_breaks_ties_by_id():
     np.testing.assert_array_equal(relabel_by_area(segments, 2), np.zeros((2, 4)))
 
 
-def _best_iou(a, b):
-    """Area-weighted mean over the regions of ``a`` (> 0) of their best IoU with a region of ``b``."""
-    na, nb = a.max() + 1, b.max() + 1
-    joint = np.bincount((a * nb + b).ravel(), minlength=na * nb).reshape(na, nb)[1:, 1:]
-    area_a, area_b = np.bincount(a.ravel(), minlength=na)[1:], np.bincount(b.ravel(), minlength=nb)[1:]
-    iou = joint / (area_a[:, None] + area_b[None, :] - joint)
-    return float((iou.max(1) * area_a).sum() / area_a.sum())
-
-
 @pytest.mark.parametrize("seed, noise", [(0, 2.0), (1, 6.0), (2, 6.0)])
 def test_region_statistics_match_scikit_image(seed, noise):
     skimage_segmentation = pytest.importorskip("skimage.segmentation")
@@ -87,7 +78,7 @@ def test_region_statistics_match_scikit_image(seed, noise):
     reference = relabel_by_area(skimage_segmentation.felzenszwalb(rgb, scale=100, sigma=0.5, min_size=50), 1000)
     assert abs(int(ours.max()) - int(reference.max())) <= 2
     assert abs((ours > 0).mean() - (reference > 0).mean()) < 0.05
-    assert _best_iou(reference, ours) > 0.8 and _best_iou(ours, reference) > 0.8
+    assert region_overlap(reference, ours) > 0.8 and region_overlap(ours, reference) > 0.8
 
 
 def test_room_surfaces_become_regions():

@@ -31,7 +31,7 @@ DEFAULT_K = 125.0
 def _check_rgb(rgb_uint8: np.ndarray, name: str = "rgb_uint8") -> np.ndarray:
     """Validate an (H, W, 3) uint8 image and return it as a C-contiguous array."""
     if not isinstance(rgb_uint8, np.ndarray):
-        raise ValueError(f"{name} must be a numpy array of shape (H, W, 3) and dtype uint8, got {type(rgb_uint8).__name__}")
+        raise ValueError(f"{name} must be a numpy array of shape (H, W, 3) and dtype uint8, got {type(rgb_uint8).__name__}")  # noqa: TRY004 (house rule: bad input is a ValueError)
     if rgb_uint8.dtype != np.uint8:
         raise ValueError(f"{name} must have dtype uint8, got {rgb_uint8.dtype}")
     if rgb_uint8.ndim != 3 or rgb_uint8.shape[2] != 3 or rgb_uint8.shape[0] < 2 or rgb_uint8.shape[1] < 2:
