@@ -1,0 +1,420 @@
+"""Random indoor scenes from a seed: room, furniture, curved objects, decorations, lights.
+
+A :class:`SceneLayout` is plain geometry in the z-up world (floor ``z = 0``, room
+``[0, W] x [0, D] x [0, H]``), sampled by :func:`sample_layout` after the camera loop, so every
+object keeps clear of the camera's path.  :func:`surface_tables` turns it into the per-surface
+tensors the renderer gathers from, and :func:`world_segments` lists its straight 3-D edges.
+
+Surfaces and plane instances
+    Every planar surface gets its own plane id (1..): the six room faces, the six faces of every
+    box, the top cap of every cylinder.  Curved surfaces (cylinder sides, spheres) get id 0.
+    Decorations (doors, windows, posters, rugs) are coplanar rectangles painted onto a wall or the
+    floor: they change the albedo and create image lines, but they lie on the geometric plane of
+    their host, so they carry the **host's** plane id.
+
+>>> import numpy as np
+>>> layout = sample_layout(np.random.default_rng(3), SceneConfig())
+>>> bool(3.0 <= layout.room[0] <= 8.0 and 2.4 <= layout.room[2] <= 3.2)
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from .materials import PRESETS, Material, material_table
+from .trajectory import Trajectory, TrajectoryConfig, sample_trajectory
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Ranges scenes are sampled from (metres); defaults follow issue 3."""
+
+    room_size: tuple[float, float] = (3.0, 8.0)
+    room_height: tuple[float, float] = (2.4, 3.2)
+    furniture: tuple[int, int] = (3, 10)
+    curved: tuple[int, int] = (0, 3)
+    decorations: tuple[int, int] = (3, 8)
+    lights: tuple[int, int] = (1, 3)
+    ambient: tuple[float, float] = (0.3, 0.45)
+    path_clearance: float = 0.45
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+
+
+@dataclass
+class SceneLayout:
+    """The geometry and appearance of one room (numpy, world frame, metres)."""
+
+    room: np.ndarray
+    trajectory: Trajectory
+    box_center: np.ndarray
+    box_half: np.ndarray
+    box_yaw: np.ndarray
+    box_material: np.ndarray
+    cyl_base: np.ndarray
+    cyl_radius: np.ndarray
+    cyl_height: np.ndarray
+    cyl_material: np.ndarray
+    sph_center: np.ndarray
+    sph_radius: np.ndarray
+    sph_material: np.ndarray
+    room_material: np.ndarray
+    deco_host: np.ndarray
+    deco_rect: np.ndarray
+    deco_material: np.ndarray
+    light_pos: np.ndarray
+    light_power: np.ndarray
+    ambient: np.ndarray
+    materials: list[Material]
+
+
+#: furniture kind -> (footprint x range, footprint y range, height range, stands against a wall)
+FURNITURE = {
+    "table": ((0.8, 1.6), (0.6, 0.9), (0.72, 0.78), False),
+    "cabinet": ((0.4, 1.2), (0.4, 0.6), (0.6, 2.0), True),
+    "shelf": ((0.8, 1.6), (0.25, 0.4), (1.2, 2.2), True),
+    "bed": ((1.9, 2.1), (0.9, 1.8), (0.4, 0.6), True),
+    "low_box": ((0.4, 0.9), (0.4, 0.9), (0.3, 0.5), False),
+}
+FURNITURE_WEIGHTS = np.array([0.3, 0.3, 0.15, 0.1, 0.15])
+FURNITURE_MATERIALS = {
+    "table": ("wood_furniture", "laminate"),
+    "cabinet": ("wood_furniture", "laminate"),
+    "shelf": ("wood_furniture", "laminate"),
+    "bed": ("fabric",),
+    "low_box": ("fabric", "laminate", "wood_furniture"),
+}
+
+
+def _footprint(center: np.ndarray, half: np.ndarray, yaw: float) -> np.ndarray:
+    """(4, 2) corners of a rotated rectangle."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
+    local = signs * half[:2]
+    return center[:2] + local @ np.array([[c, s], [-s, c]])
+
+
+def _overlap(a: np.ndarray, b: np.ndarray, margin: float) -> bool:
+    """Separating-axis test for two convex quads (4, 2), each grown by ``margin``."""
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        axes = np.stack([-edges[:, 1], edges[:, 0]], 1)
+        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+        pa, pb = a @ axes.T, b @ axes.T
+        if np.any((pa.max(0) + margin < pb.min(0)) | (pb.max(0) + margin < pa.min(0))):
+            return False
+    return True
+
+
+def _distance_to_box(points: np.ndarray, center: np.ndarray, half: np.ndarray, yaw: float) -> np.ndarray:
+    """Horizontal distance of points (P, 2) to a rotated rectangle."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    rel = points - center[:2]
+    local = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], 1)
+    return np.linalg.norm(np.maximum(np.abs(local) - half[:2], 0), axis=1)
+
+
+class _Placer:
+    """Rejection sampler of object footprints clear of walls, each other and the camera loop."""
+
+    def __init__(self, room: np.ndarray, path: np.ndarray, clearance: float):
+        self.room, self.path, self.clearance = room, path, clearance
+        self.footprints: list[np.ndarray] = []
+
+    def fits(self, center: np.ndarray, half: np.ndarray, yaw: float) -> bool:
+        corners = _footprint(center, half, yaw)
+        if np.any(corners < 0.0) or np.any(corners > self.room[:2]):
+            return False
+        if _distance_to_box(self.path, center, half, yaw).min() < self.clearance:
+            return False
+        return not any(_overlap(corners, other, 0.05) for other in self.footprints)
+
+    def add(self, center: np.ndarray, half: np.ndarray, yaw: float) -> None:
+        self.footprints.append(_footprint(center, half, yaw))
+
+
+def _material(rng: np.random.Generator, materials: list[Material], name: str) -> int:
+    materials.append(PRESETS[name](rng))
+    return len(materials) - 1
+
+
+def _sample_furniture(rng, room, placer, materials, count):
+    centers, halves, yaws, mats = [], [], [], []
+    for _ in range(count):
+        kind = list(FURNITURE)[rng.choice(len(FURNITURE), p=FURNITURE_WEIGHTS)]
+        sx, sy, sz, wall = FURNITURE[kind]
+        for _attempt in range(30):
+            half = np.array([rng.uniform(*sx), rng.uniform(*sy), rng.uniform(*sz)]) / 2
+            if wall:
+                side = int(rng.integers(4))
+                axis = side // 2
+                yaw = (0.5 * np.pi if axis == 0 else 0.0) + (0.5 * np.pi if kind == "bed" else 0.0)
+                extent = half[[1, 0]] if abs(np.sin(yaw)) > 0.5 else half[:2]
+                pos = np.empty(2)
+                pos[1 - axis] = rng.uniform(extent[1 - axis], max(extent[1 - axis], room[1 - axis] - extent[1 - axis]))
+                pos[axis] = 0.02 + extent[axis] if side % 2 == 0 else room[axis] - 0.02 - extent[axis]
+            else:
+                yaw = float(rng.uniform(0, np.pi))
+                pos = rng.uniform([0.0, 0.0], room[:2])
+            center = np.array([pos[0], pos[1], half[2]])
+            if placer.fits(center, half, yaw):
+                break
+        else:
+            continue
+        placer.add(center, half, yaw)
+        mat = _material(rng, materials, str(rng.choice(FURNITURE_MATERIALS[kind])))
+        if kind == "table":
+            top = 0.02 + rng.uniform(0, 0.02)
+            leg = rng.uniform(0.025, 0.04)
+            centers.append([center[0], center[1], 2 * half[2] - top])
+            halves.append([half[0], half[1], top])
+            inset = half[:2] - leg - 0.03
+            c, s = np.cos(yaw), np.sin(yaw)
+            for sgn in ([-1, -1], [1, -1], [1, 1], [-1, 1]):
+                lx, ly = np.array(sgn) * inset
+                centers.append([center[0] + c * lx - s * ly, center[1] + s * lx + c * ly, half[2] - top])
+                halves.append([leg, leg, half[2] - top])
+            yaws.extend([yaw] * 5)
+            mats.extend([mat] * 5)
+        else:
+            centers.append(center)
+            halves.append(half)
+            yaws.append(yaw)
+            mats.append(mat)
+    return (np.array(centers, dtype=np.float64).reshape(-1, 3), np.array(halves, dtype=np.float64).reshape(-1, 3),
+            np.array(yaws, dtype=np.float64), np.array(mats, dtype=np.int64))
+
+
+def _support_tops(centers, halves):
+    """Boxes whose top can carry a small object: (index, top z) for boxes lower than 1.3 m."""
+    tops = centers[:, 2] + halves[:, 2]
+    big = (halves[:, 0] > 0.15) & (halves[:, 1] > 0.15) & (tops < 1.3)
+    return np.nonzero(big)[0], tops
+
+
+def _sample_curved(rng, room, placer, boxes, materials, count):
+    cyl, sph = [], []
+    centers, halves, yaws = boxes
+    supports, tops = _support_tops(centers, halves)
+    for _ in range(count):
+        is_sphere = rng.random() < 0.5
+        radius = rng.uniform(0.08, 0.2) if is_sphere else rng.uniform(0.06, 0.22)
+        tall = 2 * radius if is_sphere else rng.uniform(0.15, 0.9)
+        if len(supports) and rng.random() < 0.5:
+            b = int(rng.choice(supports))
+            c, s = np.cos(yaws[b]), np.sin(yaws[b])
+            lx, ly = rng.uniform(-1, 1, 2) * np.maximum(halves[b, :2] - radius, 0)
+            base = np.array([centers[b, 0] + c * lx - s * ly, centers[b, 1] + s * lx + c * ly, tops[b]])
+            if tops[b] + tall > 1.3:
+                continue
+        else:
+            half = np.array([radius, radius, tall / 2])
+            base = None
+            for _attempt in range(30):
+                xy = rng.uniform([0.0, 0.0], room[:2])
+                if placer.fits(np.array([xy[0], xy[1], 0.0]), half, 0.0):
+                    base = np.array([xy[0], xy[1], 0.0])
+                    placer.add(base, half, 0.0)
+                    break
+            if base is None:
+                continue
+        mat = _material(rng, materials, "plain")
+        if is_sphere:
+            sph.append((base + [0, 0, radius], radius, mat))
+        else:
+            cyl.append((base, radius, tall, mat))
+    return cyl, sph
+
+
+#: host room faces of decorations: (face, kind) choices with weights
+DECORATIONS = (("door", 0.2), ("window", 0.2), ("poster", 0.4), ("rug", 0.2))
+
+
+def room_face_frame(room: np.ndarray, face: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(origin, axis_s, axis_t, normal) of room face ``face`` (normal pointing into the room).
+
+    Walls use s horizontal along the wall and t = height; floor and ceiling use s = x, t = y.
+    """
+    w, d, h = room
+    frames = {
+        0: ([0, 0, 0], [0, 1, 0], [0, 0, 1], [1, 0, 0]),
+        1: ([w, 0, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0]),
+        2: ([0, 0, 0], [1, 0, 0], [0, 0, 1], [0, 1, 0]),
+        3: ([0, d, 0], [1, 0, 0], [0, 0, 1], [0, -1, 0]),
+        4: ([0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]),
+        5: ([0, 0, h], [1, 0, 0], [0, 1, 0], [0, 0, -1]),
+    }
+    return tuple(np.array(v, dtype=np.float64) for v in frames[face])
+
+
+def _sample_decorations(rng, room, materials, count):
+    hosts, rects, mats = [], [], []
+    kinds = [k for k, _ in DECORATIONS]
+    weights = np.array([w for _, w in DECORATIONS])
+    for _ in range(count):
+        kind = kinds[rng.choice(len(kinds), p=weights / weights.sum())]
+        face = 4 if kind == "rug" else int(rng.integers(4))
+        extent_s = room[1] if face < 2 else room[0]
+        extent_t = room[1] if face == 4 else room[2]
+        if kind == "door":
+            size = np.array([rng.uniform(0.8, 0.95), rng.uniform(2.0, 2.15)])
+            lo_t = 0.0
+        elif kind == "window":
+            size = np.array([rng.uniform(0.9, 1.6), rng.uniform(1.0, 1.4)])
+            lo_t = rng.uniform(0.8, 1.0)
+        elif kind == "poster":
+            size = rng.uniform(0.3, 1.0, 2)
+            lo_t = rng.uniform(1.1, 1.8) - size[1] / 2
+        else:
+            size = np.array([rng.uniform(1.0, 2.5), rng.uniform(0.8, 2.0)])
+            lo_t = rng.uniform(0.2, max(0.21, extent_t - size[1] - 0.2))
+        if size[0] > extent_s - 0.4 or lo_t + size[1] > extent_t - 0.15:
+            continue
+        lo_s = rng.uniform(0.2, extent_s - size[0] - 0.2)
+        rect = np.array([lo_s, lo_s + size[0], lo_t, lo_t + size[1]])
+        clash = any(h == face and r[0] < rect[1] + 0.1 and rect[0] < r[1] + 0.1 and r[2] < rect[3] + 0.1
+                    and rect[2] < r[3] + 0.1 for h, r in zip(hosts, rects))
+        if clash:
+            continue
+        hosts.append(face)
+        rects.append(rect)
+        mats.append(_material(rng, materials, "carpet" if kind == "rug" else kind))
+    return np.array(hosts, dtype=np.int64), np.array(rects, dtype=np.float64).reshape(-1, 4), np.array(mats, dtype=np.int64)
+
+
+def sample_layout(rng: np.random.Generator, config: SceneConfig) -> SceneLayout:
+    """Sample a room, its camera loop and its contents from ``rng``."""
+    room = np.array([rng.uniform(*config.room_size), rng.uniform(*config.room_size), rng.uniform(*config.room_height)])
+    trajectory = sample_trajectory(rng, tuple(room), config.trajectory)
+    path = trajectory.loop_points(np.linspace(0, 2 * np.pi, 512))
+    placer = _Placer(room, path, config.path_clearance)
+    materials: list[Material] = []
+    wall = _material(rng, materials, "paint")
+    ceiling = _material(rng, materials, "paint")
+    floor = _material(rng, materials, str(rng.choice(["wood_planks", "tiles", "carpet"], p=[0.5, 0.3, 0.2])))
+    room_material = np.array([wall, wall, wall, wall, floor, ceiling], dtype=np.int64)
+    if rng.random() < 0.3:
+        room_material[int(rng.integers(4))] = _material(rng, materials, "paint")
+    n_furniture = int(rng.integers(config.furniture[0], config.furniture[1] + 1))
+    centers, halves, yaws, box_mats = _sample_furniture(rng, room, placer, materials, n_furniture)
+    n_curved = int(rng.integers(config.curved[0], config.curved[1] + 1))
+    cyl, sph = _sample_curved(rng, room, placer, (centers, halves, yaws), materials, n_curved)
+    n_deco = int(rng.integers(config.decorations[0], config.decorations[1] + 1))
+    deco_host, deco_rect, deco_mat = _sample_decorations(rng, room, materials, n_deco)
+    n_lights = int(rng.integers(config.lights[0], config.lights[1] + 1))
+    light_pos = np.stack([rng.uniform(0.2, 0.8, n_lights) * room[0], rng.uniform(0.2, 0.8, n_lights) * room[1],
+                          np.full(n_lights, room[2] - 0.25)], 1)
+    warmth = rng.uniform(0.0, 0.15, (n_lights, 1))
+    light_power = (1.6 / n_lights) * rng.uniform(0.8, 1.2, (n_lights, 1)) * (1 + warmth * np.array([1.0, 0.0, -1.0]))
+    ambient = rng.uniform(*config.ambient) * np.array([1.0, 1.0, 1.02])
+    return SceneLayout(
+        room=room, trajectory=trajectory, box_center=centers, box_half=halves, box_yaw=yaws, box_material=box_mats,
+        cyl_base=np.array([c[0] for c in cyl]).reshape(-1, 3), cyl_radius=np.array([c[1] for c in cyl]),
+        cyl_height=np.array([c[2] for c in cyl]), cyl_material=np.array([c[3] for c in cyl], dtype=np.int64),
+        sph_center=np.array([s[0] for s in sph]).reshape(-1, 3), sph_radius=np.array([s[1] for s in sph]),
+        sph_material=np.array([s[2] for s in sph], dtype=np.int64), room_material=room_material,
+        deco_host=deco_host, deco_rect=deco_rect, deco_material=deco_mat, light_pos=light_pos,
+        light_power=light_power, ambient=ambient, materials=materials,
+    )
+
+
+def _box_axes(yaw: np.ndarray) -> np.ndarray:
+    """(B, 3, 3) world directions of the box axes (rows: local x, y, z)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    zero, one = np.zeros_like(c), np.ones_like(c)
+    return np.stack([np.stack([c, s, zero], -1), np.stack([-s, c, zero], -1), np.stack([zero, zero, one], -1)], 1)
+
+
+@dataclass
+class SurfaceTables:
+    """Per-surface tensors (S = 6 room faces + 6 per box + 2 per cylinder + 1 per sphere).
+
+    ``origin``, ``axis_s``, ``axis_t``, ``normal`` (S, 3) float32 (normal and axes meaningful for
+    planar surfaces) and ``frame`` (S, 12), the four side by side (one gather in the renderer), ``offset`` (S,) float64 plane offset ``normal . X = offset``, ``plane_id``
+    (S,) int64 (0 for curved), ``material`` (S,) int64, ``planar`` (S,) bool, and the index of the
+    first box, cylinder-side, cylinder-cap and sphere surface.
+    """
+
+    origin: torch.Tensor
+    axis_s: torch.Tensor
+    axis_t: torch.Tensor
+    normal: torch.Tensor
+    frame: torch.Tensor
+    offset: torch.Tensor
+    plane_id: torch.Tensor
+    material: torch.Tensor
+    planar: torch.Tensor
+    first_box: int
+    first_cyl: int
+    first_cap: int
+    first_sph: int
+    materials: torch.Tensor
+
+
+def surface_tables(layout: SceneLayout, device: torch.device | str = "cpu") -> SurfaceTables:
+    """Build the per-surface tables the renderer gathers from."""
+    rows = [room_face_frame(layout.room, f) for f in range(6)]
+    mats = list(layout.room_material)
+    planar = [True] * 6
+    axes = _box_axes(layout.box_yaw)
+    for b in range(len(layout.box_center)):
+        for face in range(6):
+            a, sign = face // 2, 1.0 if face % 2 else -1.0
+            normal = sign * axes[b, a]
+            origin = layout.box_center[b] + sign * layout.box_half[b, a] * axes[b, a]
+            others = [axes[b, k] for k in range(3) if k != a]
+            ax_s, ax_t = others if a == 2 else (others[0], axes[b, 2])
+            rows.append((origin, ax_s, ax_t, normal))
+            mats.append(layout.box_material[b])
+            planar.append(True)
+    first_cyl = len(rows)
+    zero3 = np.zeros(3)
+    for c in range(len(layout.cyl_base)):
+        rows.append((layout.cyl_base[c], zero3, zero3, zero3))
+        mats.append(layout.cyl_material[c])
+        planar.append(False)
+    first_cap = len(rows)
+    for c in range(len(layout.cyl_base)):
+        top = layout.cyl_base[c] + [0, 0, layout.cyl_height[c]]
+        rows.append((top, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0])))
+        mats.append(layout.cyl_material[c])
+        planar.append(True)
+    first_sph = len(rows)
+    for s in range(len(layout.sph_center)):
+        rows.append((layout.sph_center[s], zero3, zero3, zero3))
+        mats.append(layout.sph_material[s])
+        planar.append(False)
+    arr = [np.stack([r[k] for r in rows]) for k in range(4)]
+    planar_t = torch.tensor(planar, device=device)
+    plane_id = torch.where(planar_t, torch.cumsum(planar_t.long(), 0), torch.zeros_like(planar_t, dtype=torch.long))
+    f32 = dict(dtype=torch.float32, device=device)
+    return SurfaceTables(
+        origin=torch.tensor(arr[0], **f32), axis_s=torch.tensor(arr[1], **f32), axis_t=torch.tensor(arr[2], **f32),
+        normal=torch.tensor(arr[3], **f32), frame=torch.tensor(np.concatenate(arr, 1), **f32),
+        offset=torch.tensor((arr[0] * arr[3]).sum(1), dtype=torch.float64, device=device),
+        plane_id=plane_id, material=torch.tensor(np.array(mats, dtype=np.int64), device=device), planar=planar_t,
+        first_box=6, first_cyl=first_cyl, first_cap=first_cap, first_sph=first_sph,
+        materials=material_table(layout.materials, device),
+    )
+
+
+def world_segments(layout: SceneLayout) -> np.ndarray:
+    """(L, 2, 3) float64 straight 3-D edges: room junctions, box edges, decoration borders."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+    pairs = [(i, j) for i in range(8) for j in range(i + 1, 8) if np.abs(signs[i] - signs[j]).sum() == 2]
+    pairs = np.array(pairs)
+    room_corners = (signs + 1) / 2 * layout.room
+    segs = [room_corners[pairs]]
+    if len(layout.box_center):
+        axes = _box_axes(layout.box_yaw)
+        corners = layout.box_center[:, None] + np.einsum("kc,bc,bcd->bkd", signs, layout.box_half, axes)
+        segs.append(corners[:, pairs].reshape(-1, 2, 3))
+    for host, rect in zip(layout.deco_host, layout.deco_rect):
+        origin, ax_s, ax_t, _ = room_face_frame(layout.room, int(host))
+        st = np.array([[rect[0], rect[2]], [rect[1], rect[2]], [rect[1], rect[3]], [rect[0], rect[3]]])
+        pts = origin + st[:, :1] * ax_s + st[:, 1:] * ax_t
+        segs.append(np.stack([pts, np.roll(pts, -1, axis=0)], 1))
+    return np.concatenate(segs, 0)

@@ -1,0 +1,126 @@
+"""Write synthetic scenes in the on-disk sequence layout every reader understands.
+
+::
+
+    <out>/<split>/scene_0000/
+        rgb/000000.png      8-bit RGB
+        depth/000000.png    16-bit millimetres (z depth), 0 = invalid
+        planes/000000.png   16-bit plane instance ids, 0 = not planar
+        lines/000000.json   {"segments": [{"p3d": [[X,Y,Z],[X,Y,Z]], "p2d": [[u,v],[u,v]]}, ...]}
+        intrinsics.txt      fx fy cx cy width height
+        poses.txt           12 numbers per frame: camera-to-world [R | t], row-major
+        scene.json          generator parameters; written last, marks the scene complete
+
+Scene ``i`` of the train split uses seed ``seed + i``; the test split uses
+``TEST_SEED_OFFSET + seed + i``, so the two splits never share a room.
+
+>>> import tempfile
+>>> with tempfile.TemporaryDirectory() as tmp:
+...     dirs = write_synthetic_dataset(tmp, "train", scenes=1, frames=2, height=12, width=16, progress=False)
+...     sorted(p.name for p in dirs[0].iterdir())
+['depth', 'intrinsics.txt', 'lines', 'planes', 'poses.txt', 'rgb', 'scene.json']
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from .render import SyntheticScene
+
+#: test-split seeds start here, far from any train seed
+TEST_SEED_OFFSET = 1_000_000
+SPLITS = ("train", "test")
+#: bump when the renderer changes what a seed produces (scene.json records it)
+GENERATOR_VERSION = 1
+
+
+def scene_seed(split: str, seed: int, index: int) -> int:
+    """Seed of scene ``index`` of ``split`` for base seed ``seed``."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    return seed + index + (TEST_SEED_OFFSET if split == "test" else 0)
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 3]):
+        raise OSError(f"could not write {path}")
+
+
+def write_frame(directory: Path, index: int, frame: dict) -> None:
+    """Write one rendered frame (a :meth:`SyntheticScene.render` dict) into a scene directory."""
+    name = f"{index:06d}"
+    _write_png(directory / "rgb" / f"{name}.png", frame["rgb"].numpy()[..., ::-1])
+    depth_mm = np.clip(np.round(frame["depth"].numpy().astype(np.float64) * 1000.0), 0, 65535).astype(np.uint16)
+    _write_png(directory / "depth" / f"{name}.png", depth_mm)
+    planes = frame["planes"].numpy()
+    if planes.max() > 65535:
+        raise ValueError(f"plane ids must fit 16 bits, got max {planes.max()}")
+    _write_png(directory / "planes" / f"{name}.png", planes.astype(np.uint16))
+    with open(directory / "lines" / f"{name}.json", "w") as fh:
+        json.dump({"segments": frame["lines"]}, fh, separators=(",", ":"))
+
+
+def write_synthetic_dataset(
+    out: str | Path,
+    split: str = "train",
+    scenes: int = 8,
+    frames: int = 200,
+    height: int = 240,
+    width: int = 320,
+    seed: int = 0,
+    progress: bool = True,
+    *,
+    noise_std: float = 0.0,
+    overwrite: bool = False,
+) -> list[Path]:
+    """Render ``scenes`` scenes of ``frames`` frames each into ``<out>/<split>/scene_XXXX``.
+
+    Args:
+        out: dataset root.
+        split: ``"train"`` or ``"test"`` (disjoint seed ranges, see :func:`scene_seed`).
+        scenes, frames: number of scenes and frames per scene.
+        height, width: resolution in pixels.
+        seed: base seed; the same arguments give byte-identical files.
+        progress: show a tqdm progress bar over all frames.
+        noise_std: Gaussian sensor noise on [0, 1] colours (0 keeps exact brightness constancy).
+        overwrite: re-render scenes that are already complete with the same parameters
+            (by default they are kept, so calling this on first use is cheap the second time).
+
+    Returns:
+        The scene directories, in order.
+    """
+    for name, value in (("scenes", scenes), ("frames", frames), ("height", height), ("width", width)):
+        if not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be a positive int, got {value!r}")
+    if not 0 <= seed < TEST_SEED_OFFSET - scenes:
+        raise ValueError(f"seed must be in [0, {TEST_SEED_OFFSET - scenes}) to keep splits disjoint, got {seed}")
+    root = Path(out) / split
+    dirs = [root / f"scene_{i:04d}" for i in range(scenes)]
+    bar = tqdm(total=scenes * frames, desc=f"synth {split}", unit="frame", disable=not progress)
+    for i, directory in enumerate(dirs):
+        meta = {"generator_version": GENERATOR_VERSION, "seed": scene_seed(split, seed, i), "frames": frames,
+                "height": height, "width": width, "noise_std": noise_std}
+        marker = directory / "scene.json"
+        if not overwrite and marker.exists() and json.loads(marker.read_text()) == meta:
+            bar.update(frames)
+            continue
+        for sub in ("rgb", "depth", "planes", "lines"):
+            (directory / sub).mkdir(parents=True, exist_ok=True)
+        marker.unlink(missing_ok=True)
+        scene = SyntheticScene(meta["seed"], height, width, frames, noise_std=noise_std)
+        K = scene.K
+        (directory / "intrinsics.txt").write_text(
+            f"{K[0, 0]:.10g} {K[1, 1]:.10g} {K[0, 2]:.10g} {K[1, 2]:.10g} {width} {height}\n")
+        rows = scene.poses[:, :3, :].reshape(frames, 12).numpy()
+        (directory / "poses.txt").write_text("".join(" ".join(f"{x:.10f}" for x in r) + "\n" for r in rows))
+        for f in range(frames):
+            write_frame(directory, f, scene.render(f))
+            bar.update(1)
+        marker.write_text(json.dumps(meta, indent=1) + "\n")
+    bar.close()
+    return dirs
