@@ -1,0 +1,25 @@
+"""The runnable examples in the public docstrings stay runnable."""
+
+import doctest
+import importlib
+
+import pytest
+
+MODULES = [
+    "plnet_plugin",
+    "plnet_plugin.geometry",
+    "plnet_plugin.head",
+    "plnet_plugin.sampling",
+    "plnet_plugin.losses.plane",
+    "plnet_plugin.losses.line",
+    "plnet_plugin.losses.smoothness",
+    "plnet_plugin.losses.superpixel_plane",
+    "plnet_plugin.priors.sampler",
+]
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_docstring_examples(name):
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0, f"{name} has no docstring example"
+    assert result.failed == 0
