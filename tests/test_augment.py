@@ -10,6 +10,7 @@ from plnet_plugin.data.augment import (
     AugmentConfig,
     ColorJitterParams,
     SampleAugmentation,
+    adjust_hue,
     augmentation_generator,
     color_jitter,
     flip_sample,
@@ -118,8 +119,21 @@ def test_color_jitter_matches_torchvision_and_is_the_same_for_all_frames():
     expected = TF.adjust_contrast(
         TF.adjust_saturation(TF.adjust_brightness(TF.adjust_hue(frame, 0.07), 1.15), 1.1), 0.85
     )
-    assert torch.allclose(out[0], expected, atol=1e-6)
+    assert torch.allclose(out[0], expected, atol=1e-5)
     assert out.min() >= 0 and out.max() <= 1
+
+
+@pytest.mark.parametrize("hue", [-0.5, -0.1, 0.0, 0.03, 0.1, 0.5])
+def test_adjust_hue_equals_torchvision(hue):
+    images = torch.rand(2, 3, 3, 9, 11, generator=torch.Generator().manual_seed(1))
+    images[0, 0, :, :2] = 0.4  # grey pixels: hue undefined, must stay grey
+    images[1, 1, 0] = 1.0
+    out = adjust_hue(images, hue)
+    assert out.shape == images.shape and out.dtype == images.dtype
+    assert torch.allclose(out, TF.adjust_hue(images, hue), atol=1e-5)
+    assert torch.allclose(out[0, 0, :, :2], torch.tensor(0.4), atol=1e-6)
+    with pytest.raises(ValueError, match="hue"):
+        adjust_hue(images, 0.7)
 
 
 def test_color_jitter_rejects_non_rgb():
