@@ -114,3 +114,12 @@ def test_resize_depth_interpolates_inverse_depth():
     inverse = torch.tensor([1.0, 0.25 * 0.25 + 0.75 * 1.0, 0.75 * 0.25 + 0.25 * 1.0, 0.25])
     torch.testing.assert_close(out.flatten(), 1.0 / inverse)
     torch.testing.assert_close(resize_depth(torch.full((1, 1, 2, 3), 3.0), 5, 7), torch.full((1, 1, 5, 7), 3.0))
+
+
+@pytest.mark.parametrize(
+    "values, median", [([1.0, 2.0, 2.0, 5.0], 2.0), ([1.0, 1.0, 3.0, 3.0], 2.0), ([2.0] * 4, 2.0), ([3.0, 1.0, 2.0], 2.0)]
+)
+def test_median_handles_ties_like_numpy(values, median):
+    gt = torch.tensor([values])
+    ratio = depth_errors_per_image(torch.ones_like(gt), gt)["scale_ratio"].item()
+    assert ratio == pytest.approx(median) == pytest.approx(float(np.median(values)))

@@ -72,6 +72,9 @@ def masked_median(values: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         if count == 0:
             continue
         low = torch.kthvalue(selected, (count + 1) // 2).values
-        high = low if count % 2 else torch.kthvalue(selected, count // 2 + 1).values
-        medians[row] = 0.5 * (low + high)
+        if count % 2 or int((selected <= low).sum()) > count // 2:
+            high = low  # odd count, or the next order statistic ties with the lower middle value
+        else:
+            high = selected[selected > low].min()
+        medians[row] = 0.5 * (low.to(medians.dtype) + high.to(medians.dtype))
     return medians

@@ -16,8 +16,8 @@ pixels of all reliable instances; Max Dev and the ratio are means over reliable 
 Pixels count only where the ground-truth depth is positive (and the optional mask holds); an
 instance needs at least 3 such pixels for a plane and 2 for a line, fewer are ignored (a TLS plane
 through 3 points and a line through 2 are exact, so they score zero deviation as they should).
-Everything is vectorised over instances with segment sums (``index_add_``, ``bincount``,
-``scatter_reduce_``) and runs in float64 on the input's device.
+Everything is vectorised over instances with segment sums (``bincount``, ``scatter_reduce_``) and
+runs in float64 on the input's device.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ from __future__ import annotations
 import torch
 
 from plnet_plugin.metrics._inputs import (
-    as_float_batch,
     as_image_batch,
     as_mask_batch,
     as_tensor,
@@ -35,6 +34,10 @@ from plnet_plugin.metrics._inputs import (
 
 #: Minimum number of valid pixels of a scored instance, per kind.
 MIN_POINTS: dict[str, int] = {"plane": 3, "line": 2}
+
+#: Neighbouring pixels mostly share an instance, so a plain segment sum on CPU serialises on one
+#: accumulator; spreading consecutive points over this many partial sums roughly halves its time.
+SUM_LANES = 8
 
 #: Per-image sums returned by :func:`structure_statistics`; dataset metrics are ratios of their totals.
 STRUCTURE_SUMS: tuple[str, ...] = (
@@ -52,33 +55,49 @@ STRUCTURE_SUMS: tuple[str, ...] = (
 )
 
 
-def _fit_instances(points: torch.Tensor, segment: torch.Tensor, num: int, kind: str):
-    """TLS fit of every instance: per-point deviation (M,), per-instance max and sum of deviations,
-    and residual ratio (num,)."""
-    dtype, device = points.dtype, points.device
-    counts = torch.bincount(segment, minlength=num).to(dtype).unsqueeze(1)
-    mean = torch.zeros(num, 3, dtype=dtype, device=device).index_add_(0, segment, points) / counts
-    centred = points - mean[segment]
-    x, y, z = centred.unbind(1)
-    moments = torch.stack([x * x, y * y, z * z, x * y, x * z, y * z], dim=1)
-    m = torch.zeros(num, 6, dtype=dtype, device=device).index_add_(0, segment, moments) / counts
-    cov = torch.stack([m[:, 0], m[:, 3], m[:, 4], m[:, 3], m[:, 1], m[:, 5], m[:, 4], m[:, 5], m[:, 2]], 1)
-    eigenvalues, eigenvectors = torch.linalg.eigh(cov.view(num, 3, 3))  # ascending
+def _fit_instances(points: tuple[torch.Tensor, torch.Tensor, torch.Tensor], segment: torch.Tensor,
+                   counts: torch.Tensor, kind: str):
+    """TLS fit of every instance from per-point coordinates (x, y, z), each (M,).
+
+    Returns per-point deviations (M,) and per-instance max deviation, deviation sum and residual
+    ratio (num,). The covariance comes from one pass of segment sums, E[X X^T] - mean mean^T, which
+    float64 keeps accurate far below a micrometre for indoor scenes.
+    """
+    num = counts.numel()
+
+    lanes = SUM_LANES if segment.device.type == "cpu" else 1
+    wide = segment * lanes + torch.arange(segment.numel(), device=segment.device) % lanes if lanes > 1 else segment
+
+    def segment_sum(values: torch.Tensor) -> torch.Tensor:
+        out = torch.zeros(num * lanes, dtype=values.dtype, device=values.device).index_add_(0, wide, values)
+        return out.view(num, lanes).sum(1)
+
+    x, y, z = points
+    mean = torch.stack([segment_sum(c) for c in points], 1) / counts[:, None]
+    second = torch.stack(
+        [segment_sum(a * b) for a, b in ((x, x), (x, y), (x, z), (y, y), (y, z), (z, z))], 1
+    ) / counts[:, None]
+    xx, xy, xz, yy, yz, zz = second.unbind(1)
+    cov = torch.stack([xx, xy, xz, xy, yy, yz, xz, yz, zz], 1).view(num, 3, 3)
+    cov = cov - mean[:, :, None] * mean[:, None, :]
+    eigenvalues, eigenvectors = torch.linalg.eigh(cov)  # ascending
     eigenvalues = eigenvalues.clamp_min(0.0)
     if kind == "plane":
         normal = eigenvectors[:, :, 0]
-        deviation = (centred * normal[segment]).sum(1).abs()
+        plane = torch.cat([normal, -(normal * mean).sum(1, keepdim=True)], 1).T.contiguous()  # (4, num)
+        a, b, c, d = (row.index_select(0, segment) for row in plane)
+        deviation = (x * a + y * b + z * c + d).abs()
         residual = eigenvalues[:, 0]
     else:
         direction = eigenvectors[:, :, 2]
-        deviation = torch.linalg.vector_norm(torch.linalg.cross(centred, direction[segment], dim=1), dim=1)
+        per_point = torch.cat([mean, direction], 1).index_select(0, segment)
+        centred = torch.stack(points, 1) - per_point[:, :3]
+        deviation = torch.linalg.vector_norm(torch.linalg.cross(centred, per_point[:, 3:], dim=1), dim=1)
         residual = eigenvalues[:, 0] + eigenvalues[:, 1]
     total = eigenvalues.sum(1)
-    ratio = torch.where(total > 0, residual / total.clamp_min(torch.finfo(dtype).tiny), 0.0)
-    zeros = torch.zeros(num, dtype=dtype, device=device)
-    max_dev = zeros.clone().scatter_reduce_(0, segment, deviation, reduce="amax", include_self=True)
-    dev_sum = zeros.index_add_(0, segment, deviation)
-    return deviation, max_dev, dev_sum, ratio
+    ratio = torch.where(total > 0, residual / total.clamp_min(torch.finfo(total.dtype).tiny), 0.0)
+    max_dev = torch.zeros_like(total).scatter_reduce_(0, segment, deviation, reduce="amax", include_self=True)
+    return deviation, max_dev, segment_sum(deviation), ratio
 
 
 def structure_statistics(
@@ -127,53 +146,61 @@ def structure_statistics(
         raise ValueError(f"kind must be 'plane' or 'line', got {kind!r}")
     if not max_gt_deviation > 0:
         raise ValueError(f"max_gt_deviation must be positive, got {max_gt_deviation}")
-    pred = as_float_batch(pred_depth, "pred_depth")
-    device, dtype = pred.device, pred.dtype
-    gt = as_float_batch(gt_depth, "gt_depth").to(device)
+    # maps keep their dtype until the instance pixels are gathered, then everything is float64
+    pred = as_image_batch(pred_depth, "pred_depth")
+    if not pred.is_floating_point():
+        raise ValueError(f"pred_depth must be a floating-point map, got dtype {pred.dtype}")
+    device, dtype = pred.device, torch.float64
+    gt = as_image_batch(gt_depth, "gt_depth").to(device=device, dtype=pred.dtype)
     check_same_shape(pred, "pred_depth", gt, "gt_depth")
     labels = as_image_batch(labels, "labels").to(device)
     if labels.is_floating_point() or labels.is_complex() or labels.dtype == torch.bool:
         raise ValueError(f"labels must be an integer tensor of instance ids, got dtype {labels.dtype}")
     labels = labels.long()
     check_same_shape(labels, "labels", gt, "gt_depth")
-    rays = as_tensor(rays, "rays").to(device=device, dtype=dtype)
+    rays = as_tensor(rays, "rays").to(device=device)
     rays = rays.unsqueeze(0) if rays.ndim == 3 else rays
     batch, height, width = gt.shape
+    if not rays.is_floating_point():
+        raise ValueError(f"rays must be a floating-point tensor, got dtype {rays.dtype}")
     if rays.ndim != 4 or rays.shape[1] != 3 or rays.shape[-2:] != (height, width) or rays.shape[0] not in (1, batch):
         raise ValueError(f"rays must have shape (3, {height}, {width}) or ({batch}, 3, {height}, {width}), got {tuple(rays.shape)}")
     usable = as_mask_batch(mask, "mask", gt) & (gt > 0)
     if median_scaling:
         flat_usable = usable.reshape(batch, -1)
-        scale = masked_median(gt.reshape(batch, -1), flat_usable) / masked_median(pred.reshape(batch, -1), flat_usable)
-        scale = scale.nan_to_num(1.0)
+        gt_median = masked_median(gt.reshape(batch, -1), flat_usable).to(dtype)
+        scale = (gt_median / masked_median(pred.reshape(batch, -1), flat_usable).to(dtype)).nan_to_num(1.0)
     else:
         scale = torch.ones(batch, dtype=dtype, device=device)
 
-    # instance id = image * (max_label + 1) + label over the usable labelled pixels
+    # instance id = image * (max_label + 1) + label over the usable labelled pixels; all gathers
+    # use index_select / masked_select, several times faster than advanced indexing on CPU
     stride = int(labels.max().clamp_min(0)) + 1 if labels.numel() else 1
-    pixel = ((labels > 0) & usable).reshape(-1).nonzero().squeeze(1)
-    image_of_pixel = pixel // (height * width)
-    raw_id = image_of_pixel * stride + labels.reshape(-1)[pixel]
-    raw_counts = torch.bincount(raw_id, minlength=batch * stride)
-    kept = raw_counts >= MIN_POINTS[kind]
-    keep_pixel = kept[raw_id]
-    pixel, image_of_pixel, raw_id = pixel[keep_pixel], image_of_pixel[keep_pixel], raw_id[keep_pixel]
+    image_of_pixel, in_image = ((labels > 0) & usable).reshape(batch, -1).nonzero(as_tuple=True)
+    pixel = image_of_pixel * (height * width) + in_image
+    raw_id = image_of_pixel * stride + labels.reshape(-1).index_select(0, pixel)
+    kept = torch.bincount(raw_id, minlength=batch * stride) >= MIN_POINTS[kind]
+    keep_pixel = kept.index_select(0, raw_id)
+    pixel, image_of_pixel, in_image, raw_id = (
+        t.masked_select(keep_pixel) for t in (pixel, image_of_pixel, in_image, raw_id)
+    )
     present = kept.nonzero().squeeze(1)
     num = present.numel()
     lookup = torch.full((batch * stride,), -1, dtype=torch.long, device=device)
     lookup[present] = torch.arange(num, device=device)
-    segment = lookup[raw_id]
+    segment = lookup.index_select(0, raw_id)
     image_of_instance = present // stride
 
-    in_image = pixel % (height * width)
-    ray_image = image_of_pixel if rays.shape[0] == batch else torch.zeros_like(image_of_pixel)
-    ray = rays.reshape(rays.shape[0], 3, -1)[ray_image, :, in_image]  # (M, 3)
-    gt_points = gt.reshape(-1)[pixel, None] * ray
-    pred_points = (pred * scale[:, None, None]).reshape(-1)[pixel, None] * ray
-    gt_dev, gt_max, gt_sum, gt_ratio = _fit_instances(gt_points, segment, num, kind)
-    dev, pred_max, pred_sum, pred_ratio = _fit_instances(pred_points, segment, num, kind)
-    reliable = gt_max < max_gt_deviation
+    if rays.shape[0] == batch and batch > 1:
+        ray = [rays[:, c].reshape(-1).index_select(0, pixel).to(dtype) for c in range(3)]
+    else:
+        ray = [rays[0, c].reshape(-1).index_select(0, in_image).to(dtype) for c in range(3)]
+    gt_z = gt.reshape(-1).index_select(0, pixel).to(dtype)
+    pred_z = pred.reshape(-1).index_select(0, pixel).to(dtype) * scale.index_select(0, image_of_pixel)
     counts = torch.bincount(segment, minlength=num).to(dtype)
+    gt_dev, gt_max, gt_sum, gt_ratio = _fit_instances(tuple(gt_z * r for r in ray), segment, counts, kind)
+    dev, pred_max, pred_sum, pred_ratio = _fit_instances(tuple(pred_z * r for r in ray), segment, counts, kind)
+    reliable = gt_max < max_gt_deviation
     weight = reliable.to(dtype)
 
     def per_image(values: torch.Tensor) -> torch.Tensor:
