@@ -340,3 +340,28 @@ def test_flat_folder_with_per_size_intrinsics(tmp_path: Path):
     assert torch.allclose(ds[0]["K"], torch.tensor([[30.0, 0, 15.5], [0, 31.0, 11.5], [0, 0, 1]]))
     with pytest.raises(ValueError, match="intrinsics"):
         FolderVideo(tmp_path)
+
+
+def test_cached_prior_labels_follow_resize_and_flip(layout_root: Path):
+    from plnet_plugin.priors.sampler import PriorMaskSampler
+
+    scene = layout_root / "train" / "scene_a"
+    seg = np.zeros((HEIGHT, WIDTH), np.uint16)
+    seg[:, : WIDTH // 4] = 700  # the bright-green quarter of the frame
+    line = np.zeros((HEIGHT, WIDTH), np.uint16)
+    line[5, 3:20] = 4
+    for f in range(8):
+        _write_png16(scene / "priors" / f"{f:06d}_seg.png", seg)
+        _write_png16(scene / "priors" / f"{f:06d}_line.png", line)
+    prepare = PriorMaskSampler(cache=True, write_cache=False)
+    always = AugmentConfig(flip_prob=1.0, jitter_prob=0.0)
+    kwargs = dict(height=12, width=16, frames=3, frame_step=1, scenes=["scene_a"], prepare=prepare)
+    plain = SequenceDataset(layout_root, **kwargs)[0]
+    flipped = SequenceDataset(layout_root, augment=always, **kwargs)[0]
+    assert plain["plane_labels"].shape == (12, 16) and plain["plane_labels"].dtype == torch.int64
+    assert set(plain["plane_labels"].unique().tolist()) == {0, 700}
+    for key in ("plane_labels", "line_labels"):
+        assert torch.equal(flipped[key], plain[key].flip(-1)), key
+    # in both, the label region sits on the bright-green image region
+    for s in (plain, flipped):
+        assert torch.equal(s["plane_labels"] == 700, s["color"][0, 1] > 0.5)

@@ -54,8 +54,15 @@ def read_split_file(path: str | Path) -> dict[str, np.ndarray]:
     return {scene: np.array(sorted(set(f)), dtype=np.int64) for scene, f in targets.items()}
 
 
+_JPEG = (".jpg", ".jpeg")
+
+
+def _has_frames(folder: Path) -> bool:
+    return folder.is_dir() and any(p.suffix.lower() in _JPEG for p in folder.iterdir())
+
+
 def _scene_frames(folder: Path, name: str, targets: np.ndarray | None) -> SceneFrames:
-    rgb = {frame_number(p): p for p in folder.iterdir() if p.suffix.lower() in (".jpg", ".jpeg")}
+    rgb = {frame_number(p): p for p in folder.iterdir() if p.suffix.lower() in _JPEG}
     depth = {frame_number(p): p for p in folder.iterdir() if p.suffix.lower() == ".png"}
     keys = np.array(sorted(rgb), dtype=np.int64)
     return SceneFrames(
@@ -118,7 +125,7 @@ class NYUDepthV2Train(FrameSequenceDataset):
                 raise ValueError(f"split_file {split_file} names scenes missing from {base}: {unknown[:5]}")
             names = sorted(targets)
         else:
-            names = sorted(p.name for p in base.iterdir() if p.is_dir() and any(p.glob("*.jpg")))
+            names = sorted(p.name for p in base.iterdir() if _has_frames(p))
         if not names:
             raise ValueError(f"no scene folders with .jpg frames in {base}")
         names = select_scenes(names, scenes, base)
