@@ -197,7 +197,10 @@ def test_cli_process_pool_bad_image_and_out_folder(tmp_path, caplog):
     assert not list(out.rglob("*.tmp"))
 
 
-def test_cli_rejects_bad_workers(tmp_path):
+def test_cli_rejects_bad_arguments(tmp_path, caplog):
     _write_rgb(tmp_path / "a.png", 0)
-    with pytest.raises(ValueError, match="--workers"):
-        plnet(["priors", str(tmp_path), "--workers", "0"])
+    assert plnet(["priors", str(tmp_path), "--workers", "0"]) == 2
+    assert "--workers must be >= 1" in caplog.text
+    assert plnet(["priors", str(tmp_path / "missing")]) == 2
+    assert "missing" in caplog.text and "not a directory" in caplog.text
+    assert not (tmp_path / "priors").exists()

@@ -21,6 +21,7 @@ import argparse
 import concurrent.futures
 import dataclasses
 import logging
+import multiprocessing
 import os
 import sys
 import tempfile
@@ -275,13 +276,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run ``plnet priors``; returns the exit status (1 on an unreadable image without --skip-bad)."""
+    """Run ``plnet priors``; exit status 0, 1 on an unreadable image without --skip-bad, 2 on bad arguments."""
     from tqdm import tqdm
 
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="plnet priors: %(message)s")
     if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        logger.error("error: --workers must be >= 1, got %d", args.workers)
+        return 2
+    if not args.src_dir.is_dir():
+        logger.error("error: SRC_DIR %r is not a directory", str(args.src_dir))
+        return 2
     images = find_images(args.src_dir)
     roots = (args.src_dir, args.out) if args.out is not None else (None, None)
     jobs = [(path, *prior_cache_paths(path, *roots), args.overwrite, {}) for path in images]
@@ -293,7 +298,12 @@ def main(args: argparse.Namespace) -> int:
             _init_worker()
             results = ((job[0], _run(_cache_one, job)) for job in jobs)
         else:
-            executor = concurrent.futures.ProcessPoolExecutor(args.workers, initializer=_init_worker)
+            # workers start from a clean process (not a fork of this one, whose OpenCV/torch
+            # thread pools may be busy): forkserver where the platform has it, else spawn
+            method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+            executor = concurrent.futures.ProcessPoolExecutor(
+                args.workers, mp_context=multiprocessing.get_context(method), initializer=_init_worker
+            )
             futures = {executor.submit(_cache_one, *job): job[0] for job in jobs}
             results = ((futures[f], _outcome(f)) for f in concurrent.futures.as_completed(futures))
         for image_path, outcome in results:
