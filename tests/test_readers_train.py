@@ -365,3 +365,10 @@ def test_cached_prior_labels_follow_resize_and_flip(layout_root: Path):
     # in both, the label region sits on the bright-green image region
     for s in (plain, flipped):
         assert torch.equal(s["plane_labels"] == 700, s["color"][0, 1] > 0.5)
+
+
+def test_ground_truth_of_another_size_is_an_error(layout_root: Path):
+    _write_png16(layout_root / "train" / "scene_a" / "depth" / "000002.png", np.ones((12, 16), np.uint16))
+    ds = SequenceDataset(layout_root, frames=3, frame_step=2, scenes=["scene_a"])
+    with pytest.raises(ValueError, match="000002.png is 16x12"):
+        ds[0]

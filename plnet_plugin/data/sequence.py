@@ -221,6 +221,7 @@ class _CropResize:
         if height <= 2 * border or width <= 2 * border:
             raise ValueError(f"border {border} leaves nothing of a {width}x{height} image")
         self.border = border
+        self.stored = (height, width)
         self.cropped = (height - 2 * border, width - 2 * border)
         self.out = out_size or self.cropped
         self.scale = (self.out[1] / self.cropped[1], self.out[0] / self.cropped[0])  # (sx, sy)
@@ -268,11 +269,11 @@ class FrameSequenceDataset(Dataset):
     The sample dict holds ``color``, ``color_aug``, ``K``, ``offsets``, ``image_path``,
     ``index``, ``flipped`` and ``crop_box`` (int64 (4,): top, left, height, width of the
     region of the stored target frame the sample shows, before resizing: a ``prepare`` that
-    reads full-frame maps, e.g. cached priors, crops them with it); ``depth_gt``, ``plane_gt``, ``line_gt`` (rasterised segments) and
-    ``pose_gt`` (F, 4, 4) camera-to-world when the data has them (a scene lacking a file
-    gives an all-zero, i.e. invalid, map); with ``frames=1`` also ``lines``:
-    ``{"p2d": (L, 2, 2), "p3d": (L, 2, 3)}`` float32 at the output resolution (batch those
-    with :func:`collate_samples`).
+    reads full-frame maps, e.g. cached priors, crops them with it); ``depth_gt``,
+    ``plane_gt``, ``line_gt`` (rasterised segments) and ``pose_gt`` (F, 4, 4)
+    camera-to-world when the data has them (a scene lacking a file gives an all-zero, i.e.
+    invalid, map); with ``frames=1`` also ``lines``: ``{"p2d": (L, 2, 2), "p3d": (L, 2, 3)}``
+    float32 at the output resolution (batch those with :func:`collate_samples`).
     """
 
     def __init__(
@@ -405,7 +406,11 @@ class FrameSequenceDataset(Dataset):
         path = None if paths is None else paths[position]
         if path is None:
             return np.zeros(geometry.out, dtype=np.uint16)
-        return geometry.image(read_png16(path), nearest=True)
+        array = read_png16(path)
+        if array.shape != geometry.stored:
+            raise ValueError(f"{path} is {array.shape[1]}x{array.shape[0]}, its RGB frame is "
+                             f"{geometry.stored[1]}x{geometry.stored[0]}")
+        return geometry.image(array, nearest=True)
 
     @staticmethod
     def _read_lines(paths: tuple[Path | None, ...] | None, position: int, geometry: _CropResize) -> dict:
