@@ -96,7 +96,8 @@ def intersect_boxes(
     )
     near = far = None
     for d_axis, o_axis, h_axis in local:
-        inv = 1.0 / d_axis
+        # a ray parallel to a slab gets a huge finite 1/d, so 0 * inf never makes a NaN
+        inv = 1.0 / torch.where(d_axis == 0, 1e-20, d_axis)
         mid = -o_axis * inv
         spread = h_axis * inv.abs()
         near = mid - spread if near is None else torch.maximum(near, mid - spread)
