@@ -42,7 +42,8 @@ def _sample(height: int = 12, width: int = 16, frames: int = 3) -> dict:
 
 
 def test_generator_depends_only_on_seed_epoch_index():
-    draws = {(s, e, i): torch.rand(4, generator=augmentation_generator(s, e, i)) for s in (0, 1) for e in (0, 1) for i in (0, 1, 2)}
+    keys = [(s, e, i) for s in (0, 1) for e in (0, 1) for i in (0, 1, 2)]
+    draws = {k: torch.rand(4, generator=augmentation_generator(*k)) for k in keys}
     again = torch.rand(4, generator=augmentation_generator(1, 0, 2))
     assert torch.equal(draws[(1, 0, 2)], again)
     values = torch.stack(list(draws.values()))

@@ -177,7 +177,8 @@ def test_flip_keeps_geometry_and_labels_with_the_image(layout_root: Path):
     u_f, v_f = _project(flipped["K"].double().numpy(), X * [-1, 1, 1])
     assert np.allclose([u_f, v_f], [WIDTH - 1 - u, v], atol=1e-4)
     K_f = flipped["K"].double().numpy()
-    assert np.allclose(_project(K_f, flipped["lines"]["p3d"].double().numpy()), flipped["lines"]["p2d"].numpy(), atol=1e-3)
+    reprojected = _project(K_f, flipped["lines"]["p3d"].double().numpy())
+    assert np.allclose(reprojected, flipped["lines"]["p2d"].numpy(), atol=1e-3)
 
 
 def test_jitter_is_shared_by_frames_and_reproducible(tmp_path: Path):
@@ -355,7 +356,7 @@ def test_cached_prior_labels_follow_resize_and_flip(layout_root: Path):
         _write_png16(scene / "priors" / f"{f:06d}_line.png", line)
     prepare = PriorMaskSampler(cache=True, write_cache=False)
     always = AugmentConfig(flip_prob=1.0, jitter_prob=0.0)
-    kwargs = dict(height=12, width=16, frames=3, frame_step=1, scenes=["scene_a"], prepare=prepare)
+    kwargs = {"height": 12, "width": 16, "frames": 3, "frame_step": 1, "scenes": ["scene_a"], "prepare": prepare}
     plain = SequenceDataset(layout_root, **kwargs)[0]
     flipped = SequenceDataset(layout_root, augment=always, **kwargs)[0]
     assert plain["plane_labels"].shape == (12, 16) and plain["plane_labels"].dtype == torch.int64

@@ -117,7 +117,8 @@ class NYUDepthV2Train(FrameSequenceDataset):
         self.root = Path(root)
         base = self.root if split is None else self.root / split
         if not base.is_dir():
-            raise ValueError(f"root{'/split' if split else ''} must be a folder of scene folders, {base} does not exist")
+            where = "root/split" if split else "root"
+            raise ValueError(f"{where} must be a folder of scene folders, {base} does not exist")
         targets = None if split_file is None else read_split_file(split_file)
         if targets is not None:
             unknown = sorted(s for s in targets if not (base / s).is_dir())
