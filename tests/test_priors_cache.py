@@ -204,3 +204,12 @@ def test_cli_rejects_bad_arguments(tmp_path, caplog):
     assert plnet(["priors", str(tmp_path / "missing")]) == 2
     assert "missing" in caplog.text and "not a directory" in caplog.text
     assert not (tmp_path / "priors").exists()
+
+
+@pytest.mark.parametrize("name", ["plnet_plugin.priors.superpixels", "plnet_plugin.priors.lines", "plnet_plugin.priors.cache"])
+def test_docstring_examples_run(name):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 import pytest
@@ -10,6 +12,7 @@ from hypothesis import strategies as st
 from test_priors_scenes import room_image
 
 import plnet_plugin as pp
+import plnet_plugin.priors.lines as lines_module
 from plnet_plugin.priors.lines import create_line_detector, detect_segments
 
 
@@ -170,6 +173,7 @@ def test_bad_inputs_raise(call, match):
 
 
 def test_missing_detector_error_names_both_places(monkeypatch):
+    monkeypatch.setattr(lines_module, "_lsd_factory", functools.cache(lines_module._lsd_factory.__wrapped__))
     monkeypatch.delattr(cv2, "createLineSegmentDetector")
     if hasattr(cv2, "ximgproc"):
         monkeypatch.delattr(cv2.ximgproc, "createLineSegmentDetector", raising=False)

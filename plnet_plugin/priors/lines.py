@@ -12,6 +12,7 @@ Coordinates are OpenCV's: pixel (u, v) is the centre of column u and row v.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import cv2
@@ -21,6 +22,29 @@ from .superpixels import _check_rgb
 
 #: LSD refinement modes by name.
 LSD_REFINE = {"none": cv2.LSD_REFINE_NONE, "standard": cv2.LSD_REFINE_STD, "advanced": cv2.LSD_REFINE_ADV}
+
+
+@functools.cache
+def _lsd_factory():
+    """The first working ``createLineSegmentDetector`` of ``cv2`` and ``cv2.ximgproc`` (probed once)."""
+    errors = []
+    for owner_name in ("cv2", "cv2.ximgproc"):
+        owner = cv2 if owner_name == "cv2" else getattr(cv2, "ximgproc", None)
+        create = getattr(owner, "createLineSegmentDetector", None)
+        if create is None:
+            errors.append(f"{owner_name}.createLineSegmentDetector is missing")
+            continue
+        try:
+            create(cv2.LSD_REFINE_NONE).detect(np.zeros((8, 8), np.uint8))
+        except cv2.error as exc:
+            errors.append(f"{owner_name}.createLineSegmentDetector failed: {exc}".strip())
+            continue
+        return create
+    raise RuntimeError(
+        "no working OpenCV line segment detector (LSD): "
+        + "; ".join(errors)
+        + f" (cv2 {cv2.__version__}); install opencv-contrib-python-headless >= 4.5.4"
+    )
 
 
 def create_line_detector(refine: str = "none", scale: float = 0.8):
@@ -40,25 +64,7 @@ def create_line_detector(refine: str = "none", scale: float = 0.8):
         raise ValueError(f"refine must be one of {sorted(LSD_REFINE)}, got {refine!r}")
     if not 0 < scale <= 1:
         raise ValueError(f"scale must be in (0, 1], got {scale}")
-    errors = []
-    for owner_name in ("cv2", "cv2.ximgproc"):
-        owner = cv2 if owner_name == "cv2" else getattr(cv2, "ximgproc", None)
-        create = getattr(owner, "createLineSegmentDetector", None)
-        if create is None:
-            errors.append(f"{owner_name}.createLineSegmentDetector is missing")
-            continue
-        try:
-            detector = create(LSD_REFINE[refine], float(scale))
-            detector.detect(np.zeros((8, 8), np.uint8))
-        except cv2.error as exc:
-            errors.append(f"{owner_name}.createLineSegmentDetector failed: {exc}".strip())
-            continue
-        return detector
-    raise RuntimeError(
-        "no working OpenCV line segment detector (LSD): "
-        + "; ".join(errors)
-        + f" (cv2 {cv2.__version__}); install opencv-contrib-python-headless >= 4.5.4"
-    )
+    return _lsd_factory()(LSD_REFINE[refine], float(scale))
 
 
 def segment_lengths(segments: np.ndarray) -> np.ndarray:
