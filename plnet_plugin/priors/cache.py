@@ -6,8 +6,9 @@ Layout (``docs/architecture.md``): an image ``<scene>/rgb/000123.png`` caches to
 beside it. Both maps are 16-bit PNGs (labels up to 65535, no 255 cap), written atomically (temp
 file in the same folder, then ``os.replace``): a killed run never leaves a half-written PNG.
 
-The cache is keyed by the image path only: after changing the extraction parameters, rerun
-``plnet priors --overwrite``.
+``plnet priors`` caches the maps of the default :class:`PriorConfig` (the paper's parameters).
+The cache is keyed by the image path only and does not record parameters: maps written with
+other parameters (``load_or_compute_priors(..., write=True, **params)``) are indistinguishable.
 
 Example (command line)::
 
@@ -250,17 +251,18 @@ def find_images(src_dir) -> list[Path]:
     return in_rgb or images
 
 
-def _cache_one(image_path: Path, seg_path: Path, line_path: Path, overwrite: bool, params: dict) -> str:
-    """Compute and write the priors of one image unless cached; returns "cached" or "written"."""
+def _cache_one(image_path: Path, seg_path: Path, line_path: Path, overwrite: bool) -> str:
+    """Compute and write the default priors of one image unless cached; "cached" or "written"."""
     if not overwrite and read_cached_priors(seg_path, line_path) is not None:
         return "cached"
-    plane, line = compute_priors(read_rgb(image_path), **params)
+    plane, line = compute_priors(read_rgb(image_path))
     write_label_png(seg_path, plane)
     write_label_png(line_path, line)
     return "written"
 
 
 def _init_worker() -> None:
+    """Pool workers run one OpenCV thread each (the pool is the parallelism)."""
     cv2.setNumThreads(1)
 
 
@@ -289,13 +291,14 @@ def main(args: argparse.Namespace) -> int:
         return 2
     images = find_images(args.src_dir)
     roots = (args.src_dir, args.out) if args.out is not None else (None, None)
-    jobs = [(path, *prior_cache_paths(path, *roots), args.overwrite, {}) for path in images]
+    jobs = [(path, *prior_cache_paths(path, *roots), args.overwrite) for path in images]
+    if not jobs:
+        logger.warning("no png/jpg images found under %s", args.src_dir)
     counts = {"written": 0, "cached": 0, "bad": 0}
     progress = tqdm(total=len(jobs), desc="priors", unit="img", file=sys.stderr, disable=None)
     executor = None
     try:
         if args.workers == 1:
-            _init_worker()
             results = ((job[0], _run(_cache_one, job)) for job in jobs)
         else:
             # workers start from a clean process (not a fork of this one, whose OpenCV/torch
