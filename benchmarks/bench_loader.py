@@ -86,7 +86,7 @@ def main() -> int:
 
         temporary = tempfile.TemporaryDirectory(prefix="plnet_bench_loader_")
         root = Path(temporary.name)
-        write_synthetic_dataset(root, scenes=2, frames=60, height=240, width=320, split="train")
+        write_synthetic_dataset(root, "train", scenes=2, frames=60, height=240, width=320, progress=False)
     written, cache_seconds = fill_prior_cache(root / "train")
 
     variants = {
