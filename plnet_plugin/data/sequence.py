@@ -58,11 +58,10 @@ __all__ = [
 
 #: depth PNGs store millimetres
 DEPTH_PNG_SCALE = 1000.0
-#: default spacing of SyntheticIndoor clips, in rendered frames. The generator renders 30 frames/s
-#: at 0.3-0.5 m/s; k = 5 gives a median 7.4 cm / 4.8 deg between t and t+k (20 trajectories, see
-#: docs/datasets.md): 3-6 px of parallax at 2.5 m at 96x128-192x256 (k = 1: 0.6-1.2 px) while
-#: under 10 % of the view leaves the frame (k = 10: ~16 %).
-SYNTHETIC_FRAME_STEP = 5
+#: default spacing of SyntheticIndoor clips, in rendered frames: the offset the generator
+#: recommends (tests/test_synthetic_dataset.py). At 30 frames/s and 0.3-0.5 m/s, k = 3 gives a
+#: median 4.3 cm / 2.4 deg between t and t+k (scene seeds 0-19, docs/datasets.md).
+SYNTHETIC_FRAME_STEP = 3
 #: file extensions of RGB frames, in order of preference
 RGB_EXTENSIONS = (".png", ".jpg", ".jpeg")
 
