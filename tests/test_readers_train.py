@@ -373,3 +373,36 @@ def test_ground_truth_of_another_size_is_an_error(layout_root: Path):
     ds = SequenceDataset(layout_root, frames=3, frame_step=2, scenes=["scene_a"])
     with pytest.raises(ValueError, match="000002.png is 16x12"):
         ds[0]
+
+
+def _warp_error(sample: dict, source: int) -> float:
+    """Median colour error of the target rebuilt from a source frame with depth_gt, K and pose_gt."""
+    K, depth, pose = sample["K"].double(), sample["depth_gt"][0].double(), sample["pose_gt"].double()
+    height, width = depth.shape
+    v, u = torch.meshgrid(torch.arange(height, dtype=torch.float64), torch.arange(width, dtype=torch.float64),
+                          indexing="ij")
+    points = torch.linalg.inv(K) @ torch.stack([u, v, torch.ones_like(u)]).reshape(3, -1) * depth.reshape(1, -1)
+    relative = torch.linalg.inv(pose[source]) @ pose[0]  # target camera -> source camera
+    moved = relative[:3, :3] @ points + relative[:3, 3:]
+    pixels = K @ moved
+    uv = pixels[:2] / pixels[2:].clamp(min=1e-6)
+    grid = torch.stack([2 * uv[0] / (width - 1) - 1, 2 * uv[1] / (height - 1) - 1], -1).reshape(1, height, width, 2)
+    warped = torch.nn.functional.grid_sample(sample["color"][source][None].double(), grid, align_corners=True)[0]
+    valid = (depth > 0) & (grid[0].abs() < 0.95).all(-1) & (moved[2].reshape(height, width) > 0.1)
+    return float((warped - sample["color"][0].double()).abs().mean(0)[valid].median())
+
+
+def test_depth_pose_and_intrinsics_stay_consistent_through_resize_and_flip(tmp_path: Path):
+    from plnet_plugin.data import write_synthetic_dataset
+
+    write_synthetic_dataset(tmp_path, "train", scenes=1, frames=7, height=60, width=80, progress=False)
+    kwargs = {"height": 48, "width": 64, "frames": 3, "frame_step": 3}
+    plain = SyntheticIndoor(tmp_path, **kwargs)[0]
+    flipped = SyntheticIndoor(tmp_path, augment=AugmentConfig(flip_prob=1.0, jitter_prob=0.0), **kwargs)[0]
+    assert flipped["flipped"]
+    for sample in (plain, flipped):
+        for source in (1, 2):
+            assert _warp_error(sample, source) < 0.03
+    # mirroring the images without mirroring the poses breaks the geometry
+    wrong = dict(flipped, pose_gt=plain["pose_gt"])
+    assert _warp_error(wrong, 1) > 2 * _warp_error(flipped, 1)
