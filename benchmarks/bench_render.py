@@ -1,0 +1,98 @@
+"""Synthetic renderer speed and scene statistics.
+
+Renders frames of several scenes at 240x320 (ray casting, shading, plane ids and visible lines;
+no disk) with 1 and 2 torch threads and reports frames/s from wall-clock time and from the
+process CPU time (the CPU figure divided by the threads is what an idle machine would give when
+other jobs share the cores).  Also reports the camera baseline between t and t+k and the
+low-texture pixel share.  Prints a table and writes ``benchmarks/results/bench_render.json``.
+
+    OMP_NUM_THREADS=2 python benchmarks/bench_render.py
+    python benchmarks/bench_render.py --scenes 2 --frames 10 --height 60 --width 80   # quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from plnet_plugin.data import SyntheticScene
+
+
+def time_render(seeds: list[int], frames: int, height: int, width: int, threads: int) -> dict:
+    torch.set_num_threads(threads)
+    scenes = [SyntheticScene(seed=s, height=height, width=width, num_frames=max(frames, 2) * 10) for s in seeds]
+    for s in scenes:
+        s.render(0)
+    wall = cpu = 0.0
+    for s in scenes:
+        t0, c0 = time.perf_counter(), time.process_time()
+        for i in range(frames):
+            s.render(i * 10)
+        wall += time.perf_counter() - t0
+        cpu += time.process_time() - c0
+    n = frames * len(scenes)
+    return {"threads": threads, "frames": n, "wall_fps": n / wall, "cpu_ms_per_frame": 1e3 * cpu / n}
+
+
+def scene_statistics(seeds: list[int], height: int, width: int) -> dict:
+    moves = {k: [] for k in (1, 2, 3, 5, 10)}
+    shares = []
+    for seed in seeds:
+        s = SyntheticScene(seed=seed, height=height, width=width, num_frames=300)
+        pos = s.poses[:, :3, 3].numpy()
+        for k in moves:
+            moves[k].extend(np.linalg.norm(pos[k:] - pos[:-k], axis=1))
+        for index in (0, 100, 200, 299):
+            grey = cv2.cvtColor(s.render(index)["rgb"].numpy(), cv2.COLOR_RGB2GRAY).astype(np.float32) / 255
+            grad = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0) / 8, cv2.Sobel(grey, cv2.CV_32F, 0, 1) / 8)
+            shares.append(float((cv2.dilate(grad, np.ones((5, 5))) < 0.01).mean()))
+    return {
+        "baseline_cm": {str(k): {"median": 100 * float(np.median(v)), "p10": 100 * float(np.percentile(v, 10)),
+                                 "p90": 100 * float(np.percentile(v, 90))} for k, v in moves.items()},
+        "low_texture_share": {"mean": float(np.mean(shares)), "min": float(np.min(shares)), "max": float(np.max(shares))},
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=4)
+    parser.add_argument("--frames", type=int, default=20, help="frames timed per scene")
+    parser.add_argument("--height", type=int, default=240)
+    parser.add_argument("--width", type=int, default=320)
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "bench_render.json")
+    args = parser.parse_args()
+    seeds = list(range(args.scenes))
+    load_before = os.getloadavg()
+    timings = [time_render(seeds, args.frames, args.height, args.width, t) for t in args.threads]
+    stats = scene_statistics(seeds, args.height, args.width)
+    result = {
+        "resolution": [args.height, args.width], "scenes": args.scenes, "timings": timings, **stats,
+        "load_average_before": load_before, "load_average_after": os.getloadavg(), "cpu_count": os.cpu_count(),
+        "torch": torch.__version__, "machine": platform.processor() or platform.machine(),
+    }
+    print(f"render {args.height}x{args.width}, {args.scenes} scenes (load avg before {load_before[0]:.2f}, "
+          f"after {result['load_average_after'][0]:.2f} on {os.cpu_count()} cores)")
+    print(f"{'threads':>7} {'frames':>6} {'wall fps':>9} {'cpu ms/frame':>13}")
+    for t in timings:
+        print(f"{t['threads']:>7} {t['frames']:>6} {t['wall_fps']:>9.1f} {t['cpu_ms_per_frame']:>13.1f}")
+    print(f"{'offset k':>8} {'median cm':>10} {'p10':>6} {'p90':>6}")
+    for k, v in stats["baseline_cm"].items():
+        print(f"{k:>8} {v['median']:>10.2f} {v['p10']:>6.2f} {v['p90']:>6.2f}")
+    lt = stats["low_texture_share"]
+    print(f"low-texture share (5x5 max |grad| < 0.01): mean {lt['mean']:.2f} min {lt['min']:.2f} max {lt['max']:.2f}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
