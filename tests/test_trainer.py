@@ -104,18 +104,20 @@ def test_train_writes_logs_config_and_a_loadable_checkpoint(tmp_path, video):
 
 
 def test_resume_repeats_the_uninterrupted_run_exactly(tmp_path, video):
-    straight = Trainer(tiny_config(tmp_path / "a", video, max_steps=6, batch_size=2))
-    assert straight.steps_per_epoch == 3  # 7 targets, batch 2: the run crosses an epoch boundary
+    straight = Trainer(tiny_config(tmp_path / "a", video, max_steps=4))
+    assert straight.steps_per_epoch == 3  # 6 targets, batch 2: resume mid-epoch, then cross into epoch 1
     straight.train()
-    first = Trainer(tiny_config(tmp_path / "b", video, max_steps=3, batch_size=2))
+    first = Trainer(tiny_config(tmp_path / "b", video, max_steps=2))
     first.train()
-    resumed = Trainer(tiny_config(tmp_path / "b", video, max_steps=6, batch_size=2), resume="last")
-    assert resumed.step == 3
+    resumed = Trainer(tiny_config(tmp_path / "b", video, max_steps=4), resume="last")
+    assert resumed.step == 2
     resumed.train()
     a, b = weights(straight.model), weights(resumed.model)
     assert a.keys() == b.keys()
     for key in a:
         torch.testing.assert_close(a[key], b[key], rtol=0, atol=0, msg=key)
+    sa, sb = straight.optimizer.state_dict()["state"], resumed.optimizer.state_dict()["state"]
+    assert all(torch.equal(sa[i]["exp_avg_sq"], sb[i]["exp_avg_sq"]) for i in sa)
 
 
 def test_corrupt_and_incompatible_checkpoints_are_clear_errors(tmp_path, video):

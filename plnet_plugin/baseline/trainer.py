@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import time
 import warnings
 from collections.abc import Callable, Iterator
@@ -251,6 +252,24 @@ class Trainer:
             return None
         return save_checkpoint(self.state(), self.ckpt_dir / name)
 
+    def save_periodic(self) -> None:
+        """Write ``last.pt`` and keep it as ``step_<N>.pt`` (a hard link: no second copy on disk)."""
+        path = self.save()
+        if path is None:
+            return
+        keep = self.ckpt_dir / f"step_{self.step:07d}.pt"
+        keep.unlink(missing_ok=True)
+        try:
+            os.link(path, keep)
+        except OSError:
+            shutil.copy2(path, keep)
+
+    def remove_stale_temporaries(self) -> None:
+        """Delete temporary checkpoint files a killed run left behind (``last.pt`` is never partial)."""
+        if self.is_main and self.ckpt_dir.is_dir():
+            for tmp in self.ckpt_dir.glob(".*.tmp"):
+                tmp.unlink(missing_ok=True)
+
     def resume(self, path: Path) -> None:
         """Continue from ``path``: weights, optimiser, scheduler, RNG states and data position.
 
@@ -407,12 +426,13 @@ class Trainer:
         Rank 0 writes ``<out>/config.yaml``, ``<out>/metrics.jsonl`` (one JSON object per logged
         step), TensorBoard events under ``<out>/tensorboard`` (``--tensorboard``), and checkpoints
         ``<out>/checkpoints/last.pt`` (every ``save_every`` steps and at the end) plus
-        ``step_<N>.pt`` copies every ``save_every`` steps.
+        ``step_<N>.pt`` every ``save_every`` steps (hard links to that step's ``last.pt``).
         """
         cfg = self.cfg
         writer = None
         if self.is_main:
             self.out.mkdir(parents=True, exist_ok=True)
+            self.remove_stale_temporaries()
             cfg.save(self.out / "config.yaml")
             if cfg.tensorboard:
                 from torch.utils.tensorboard import SummaryWriter
@@ -446,8 +466,7 @@ class Trainer:
                                 writer.add_scalar(name, value, self.step)
                         self.pm.hook.plnet_log(step=self.step, scalars=scalars, images=self._last_images, config=cfg)
                     if self.step % cfg.save_every == 0 and not last:
-                        self.save()
-                        self.save(f"step_{self.step:07d}.pt")
+                        self.save_periodic()
                     if last:
                         break
             self.save()

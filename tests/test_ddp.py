@@ -1,0 +1,45 @@
+"""DDP with 2 CPU processes (gloo) through torchrun: sharded data, rank-0 logs and checkpoints."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from plnet_plugin.baseline.checkpoint import load_checkpoint
+from plnet_plugin.baseline.hookspec import hookimpl
+from test_trainer import HEIGHT, WIDTH, write_tiny_video
+
+
+@hookimpl
+def plnet_on_batch(batch, config, generator):
+    """Plugin side of the test (``--plugin test_ddp``): each rank records the samples it trains on."""
+    path = Path(config.out) / f"indices_rank{os.environ['RANK']}.jsonl"
+    with open(path, "a") as fh:
+        fh.write(json.dumps(batch["index"].tolist()) + "\n")
+
+
+@pytest.mark.slow
+def test_two_process_ddp_run(tmp_path):
+    data = write_tiny_video(tmp_path / "video", frames=10)
+    run = tmp_path / "run"
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "plnet_plugin", "train", "--data", str(data), "--height", str(HEIGHT), "--width", str(WIDTH),
+           "--frame-step", "1", "--batch-size", "2", "--max-steps", "3", "--method", "baseline",
+           "--device", "cpu", "--no-progress", "--log-every", "1", "--out", str(run), "--plugin", "test_ddp"]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert done.stdout.count("done: step 3") == 1  # rank 0 only
+    assert load_checkpoint(run / "checkpoints" / "last.pt")["step"] == 3
+    assert [json.loads(line)["step"] for line in (run / "metrics.jsonl").read_text().splitlines()] == [1, 2, 3]
+    ranks = [[json.loads(line) for line in (run / f"indices_rank{r}.jsonl").read_text().splitlines()] for r in (0, 1)]
+    assert len(ranks[0]) == len(ranks[1]) == 3
+    # 9 targets, 5 per rank, 2 steps per epoch: within an epoch the ranks train on disjoint samples
+    for step in range(2):
+        assert not set(ranks[0][step]) & set(ranks[1][step])
+    assert not set(ranks[0][0] + ranks[0][1]) & set(ranks[1][0] + ranks[1][1])
