@@ -186,3 +186,12 @@ def test_augmentation_only_jitters_color_aug_and_is_reproducible():
 def test_config_rejects_bad_values(kwargs, name):
     with pytest.raises(ValueError, match=name):
         AugmentConfig(**kwargs)
+
+
+def test_docstring_examples():
+    import doctest
+
+    import plnet_plugin.data.augment as module
+
+    result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0

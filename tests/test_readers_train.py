@@ -406,3 +406,12 @@ def test_depth_pose_and_intrinsics_stay_consistent_through_resize_and_flip(tmp_p
     # mirroring the images without mirroring the poses breaks the geometry
     wrong = dict(flipped, pose_gt=plain["pose_gt"])
     assert _warp_error(wrong, 1) > 2 * _warp_error(flipped, 1)
+
+
+def test_docstring_examples():
+    import doctest
+
+    import plnet_plugin.data.sequence as module
+
+    result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0

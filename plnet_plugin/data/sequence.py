@@ -23,10 +23,16 @@ intrinsics:
 The returned sample dict is the one of ``docs/architecture.md``.
 
 Example:
-    >>> ds = SyntheticIndoor("data/synthetic", height=192, width=256)   # doctest: +SKIP
-    >>> sample = ds[0]                                                   # doctest: +SKIP
-    >>> sample["color"].shape, sample["K"].shape, sample["offsets"]      # doctest: +SKIP
-    (torch.Size([3, 3, 192, 256]), torch.Size([3, 3]), tensor([-1,  1]))
+    >>> import tempfile
+    >>> from plnet_plugin.data import write_synthetic_dataset
+    >>> with tempfile.TemporaryDirectory() as root:
+    ...     _ = write_synthetic_dataset(root, "train", scenes=1, frames=8, height=48, width=64, progress=False)
+    ...     ds = SyntheticIndoor(root, height=24, width=32, augment=True)
+    ...     sample = ds[0]
+    >>> len(ds), ds.offsets
+    (2, (-3, 3))
+    >>> sample["color"].shape, sample["K"].shape, sample["depth_gt"].shape
+    (torch.Size([3, 3, 24, 32]), torch.Size([3, 3]), torch.Size([1, 24, 32]))
 """
 
 from __future__ import annotations
