@@ -156,6 +156,25 @@ def test_baseline_keeps_monodepth2s_network_and_losses_on_our_data():
     assert trainer.logged["train"]
 
 
+def test_named_folder_dataset_with_plnet_priors_feeds_the_trainer(tmp_path):
+    rng = np.random.default_rng(0)
+    for i in range(6):   # a textured two-wall picture drifting right by one pixel per frame
+        image = np.zeros((H, W + 8, 3), np.uint8)
+        image[:, : W // 2 + 4] = (180, 90, 40)
+        image[:, W // 2 + 4 :] = (40, 120, 200)
+        image = np.clip(image + rng.integers(0, 20, image.shape), 0, 255).astype(np.uint8)
+        Image.fromarray(image[:, i : i + W]).save(tmp_path / f"{i:04d}.png")
+    (tmp_path / "intrinsics.txt").write_text(f"40 40 31.5 31.5 {W} {H}\n")
+    trainer = make_trainer()
+    attachment = md2.attach(trainer, dataset="folder", data=tmp_path, frame_step=1)
+    assert len(attachment.train_dataset) == 4 and trainer.num_total_steps == 2
+    inputs = next(iter(trainer.train_loader))
+    assert inputs["plane_labels"].shape == (2, H, W) and inputs["plane_labels"].max() > 0   # from PriorMaskSampler
+    assert inputs[("color", 1, 0)].shape == (2, 3, H, W) and inputs[("K", 2)].shape == (2, 4, 4)
+    _, losses = trainer.process_batch(inputs)
+    assert torch.isfinite(losses["loss"]) and losses["loss/pc"].item() > 0
+
+
 def test_decoder_discovery_and_errors():
     encoder = networks.ResnetEncoder(18, False)
     decoder = md2.PlanarDisparityDecoder(networks.DepthDecoder(encoder.num_ch_enc, [0, 2]), [0, 2], 0.1, 10.0)
