@@ -155,8 +155,8 @@ def adjust_hue(images: torch.Tensor, hue: float) -> torch.Tensor:
 
     On the CPU the HSV round trip runs in OpenCV on all images at once (one tall image), about
     5x faster than ``torchvision.transforms.v2.functional.adjust_hue`` at 192x256 and equal to
-    it within 2e-6; hue is the costliest jitter op of a loader worker. Other devices use
-    torchvision.
+    it within 2e-6; hue is the costliest jitter op of a loader worker. The CPU path is not
+    differentiable (augmentation needs no gradient). Other devices use torchvision.
 
     Args:
         images: float (..., 3, H, W) in [0, 1].
