@@ -1,0 +1,211 @@
+"""evaluate_model against direct metric calls, and the eval / predict / export commands end to end."""
+
+import csv
+import json
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from plnet_plugin import cli, metrics
+from plnet_plugin.evaluation.evaluate import EvalProtocol, evaluate_model, write_evaluation
+from plnet_plugin.evaluation.predict import read_ply_header, write_ply
+from plnet_plugin.geometry import pixel_rays
+
+NET_H, NET_W = 64, 96
+
+
+class ConstantDepth(nn.Module):
+    """A stand-in network predicting the same depth everywhere, at its own resolution."""
+
+    def __init__(self, value=1.7):
+        super().__init__()
+        self.height, self.width = NET_H, NET_W
+        self.value = nn.Parameter(torch.tensor(value))
+
+    def forward(self, image, K):
+        assert image.shape[-2:] == (NET_H, NET_W) and K.shape == (image.shape[0], 3, 3)
+        depth = self.value.expand(image.shape[0], 1, NET_H, NET_W)
+        return {0: {"depth": depth, "disp": 1 / depth}}
+
+
+def plane_sample(height=120, width=160, tilt=0.3, seed=0):
+    """A tilted-plane test sample: two planes (left/right halves), exact labels, a border-free eval mask."""
+    K = torch.tensor([[150.0, 0, width / 2 - 0.5], [0, 150.0, height / 2 - 0.5], [0, 0, 1]])
+    rays = pixel_rays(K[None], height, width)[0]
+    depth = 3.0 / (1.0 + tilt * rays[0])  # plane z + tilt x = 3
+    depth[:, width // 2 :] = 2.0  # a fronto-parallel plane on the right
+    rng = np.random.default_rng(seed)
+    color = torch.from_numpy(rng.uniform(0.2, 0.8, (3, height, width)).astype(np.float32))
+    plane_gt = torch.ones(height, width, dtype=torch.int64)
+    plane_gt[:, width // 2 :] = 2
+    line_gt = torch.zeros(height, width, dtype=torch.int64)
+    line_gt[height // 2, 10:-10] = 1  # a row across both planes: a bent line
+    line_gt[10:-10, width // 4] = 2  # a column on the tilted plane: a straight line
+    mask = torch.zeros(1, height, width, dtype=torch.bool)
+    mask[:, 5:-5, 5:-5] = True
+    return {"color": color, "K": K, "depth_gt": depth[None], "eval_mask": mask, "plane_gt": plane_gt,
+            "line_gt": line_gt, "name": f"plane{seed}"}, rays
+
+
+def test_evaluate_model_equals_direct_metric_calls():
+    sample, rays = plane_sample()
+    protocol = EvalProtocol("exact-only", structure_labels=("exact",))
+    results = evaluate_model(ConstantDepth(), [sample, sample], protocol=protocol, progress=False, examples=1)
+    pred = torch.full((120, 160), 1.7)
+    direct = metrics.depth_metrics(pred, sample["depth_gt"][0], mask=sample["eval_mask"][0])
+    for name in metrics.DEPTH_METRIC_NAMES:
+        assert results["depth"][name] == pytest.approx(direct[name], rel=1e-6)
+    assert results["depth"]["num_images"] == 2 and len(results["per_image"]) == 2
+    for kind, key, labels in (("plane", "flatness", "plane_gt"), ("line", "straightness", "line_gt")):
+        expected = metrics.structure_metrics(pred, sample["depth_gt"][0], rays, sample[labels], kind=kind,
+                                             mask=sample["eval_mask"][0])
+        got = results[key]["exact"]
+        assert got["num_instances"] == 2 * expected["num_instances"]
+        for name in ("avg_dev", "max_dev", "ratio", "gt_avg_dev"):
+            assert got[name] == pytest.approx(expected[name], rel=1e-6, abs=1e-12)
+    # the GT planes are exact and the straight column is exact, the row bends between the planes
+    assert results["flatness"]["exact"]["gt_avg_dev"] < 1e-6
+    example = results["examples"][0]
+    assert example["pred"].shape == (120, 160) and np.isfinite(example["plane_dev_exact"]).any()
+
+
+def test_constant_scene_is_scored_perfect_after_median_scaling():
+    sample, _ = plane_sample(tilt=0.0)
+    sample["depth_gt"][:] = 2.5
+    protocol = EvalProtocol("exact-only", structure_labels=("exact",))
+    results = evaluate_model(ConstantDepth(0.5), [sample], protocol=protocol, progress=False)
+    assert results["depth"]["abs_rel"] < 1e-6 and results["depth"]["a1"] == 1.0
+    assert results["depth"]["scale_ratio_median"] == pytest.approx(5.0)
+    assert results["flatness"]["exact"]["avg_dev"] < 1e-6
+
+
+def test_write_evaluation_files(tmp_path):
+    sample, _ = plane_sample()
+    results = evaluate_model(ConstantDepth(), [sample], protocol=EvalProtocol("t", structure_labels=("exact",)),
+                             progress=False, examples=1)
+    written = write_evaluation(results, tmp_path, name="const")
+    summary = json.loads(written["metrics"].read_text())
+    assert summary["depth"]["num_images"] == 1 and "exact" in summary["flatness"]
+    assert len(list(csv.DictReader(written["per_image"].open()))) == 1
+    report = written["report"].read_text()
+    assert "**const**" in report and "published" not in report  # no published rows off the NYU protocol
+    figures = sorted((tmp_path / "figures").glob("*.png"))
+    assert [f.name for f in figures] == ["plane0_depth.png", "plane0_structure_exact.png"]
+    assert cv2.imread(str(figures[0])).shape == (120, 4 * 160, 3)
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    from plnet_plugin.baseline.checkpoint import save_checkpoint
+    from plnet_plugin.baseline.config import TrainConfig
+    from plnet_plugin.baseline.model import build_sfm_model
+    from plnet_plugin.baseline.plugins import make_plugin_manager
+
+    root = tmp_path_factory.mktemp("ckpt")
+    config = TrainConfig(method="plnet", dataset="synthetic", height=NET_H, width=NET_W, data=str(root),
+                         out=str(root / "run"), device="cpu").resolve()
+    torch.manual_seed(0)
+    model = build_sfm_model(config, make_plugin_manager(config.plugins, config.entry_points))
+    return save_checkpoint({"config": config.to_dict(), "model": model.state_dict()}, root / "run" / "checkpoints" / "last.pt")
+
+
+def write_nyu2_test(root, count=2):
+    folder = root / "nyu2_test"
+    folder.mkdir(parents=True)
+    for i in range(count):
+        rgb = np.zeros((480, 640, 3), np.uint8)
+        rgb[:, :320] = (200, 60, 60)
+        rgb[:, 320:] = (60, 60, 200)
+        rgb[240:, :] //= 2
+        cv2.imwrite(str(folder / f"{i:05d}_colors.png"), rgb[..., ::-1])
+        depth = np.full((480, 640), 2500 + 300 * i, np.uint16)
+        cv2.imwrite(str(folder / f"{i:05d}_depth.png"), depth)
+    return root
+
+
+def test_plnet_eval_on_nyu_layout_reports_published_rows(tmp_path, checkpoint):
+    data = write_nyu2_test(tmp_path / "nyu")
+    out = tmp_path / "eval"
+    assert cli.main(["eval", "--checkpoint", str(checkpoint), "--data", str(data), "--out", str(out),
+                     "--figures", "1", "--no-progress", "--device", "cpu"]) == 0
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["protocol"] == "nyu" and summary["depth"]["num_images"] == 2
+    assert summary["flatness"]["pseudo"]["num_instances"] > 0
+    report = (out / "report.md").read_text()
+    assert "PLNet (3 frames) (published, PLNet Tab. 1)" in report and "published, PLNet Tab. 2" in report
+    assert (out / "figures" / "00000_depth.png").is_file()
+    assert sorted(p.name for p in (out / "priors").iterdir())[:2] == ["00000_line.png", "00000_seg.png"]
+
+
+def test_plnet_eval_on_synthetic_scores_exact_and_pseudo(tmp_path, checkpoint):
+    from plnet_plugin.data.synthetic import write_synthetic_dataset
+
+    write_synthetic_dataset(tmp_path / "synth", "test", scenes=1, frames=2, height=96, width=128, progress=False)
+    out = tmp_path / "eval"
+    assert cli.main(["eval", "--checkpoint", str(checkpoint), "--data", str(tmp_path / "synth"), "--out", str(out),
+                     "--figures", "0", "--no-progress", "--device", "cpu"]) == 0
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["protocol"] == "synthetic"
+    assert set(summary["flatness"]) == {"pseudo", "exact"} and summary["flatness"]["exact"]["num_reliable"] > 0
+    # the generator's planes are exact: their ground-truth deviation is rounding of the 16-bit depth PNG
+    assert summary["flatness"]["exact"]["gt_avg_dev"] < 2e-3
+    rows = list(csv.DictReader((out / "per_image.csv").open()))
+    assert len(rows) == 2 and "plane_exact_avg_dev" in rows[0]
+
+
+def test_plnet_predict_writes_depth_png_and_ply(tmp_path, checkpoint):
+    images = tmp_path / "images"
+    images.mkdir()
+    rng = np.random.default_rng(0)
+    for name in ("a.png", "b.jpg"):
+        cv2.imwrite(str(images / name), rng.integers(0, 256, (50, 70, 3), dtype=np.uint8))
+    out = tmp_path / "pred"
+    assert cli.main(["predict", str(images), "--checkpoint", str(checkpoint), "--out", str(out), "--planar",
+                     "--max-depth", "1e9", "--intrinsics", "60", "60", "35", "25", "--device", "cpu"]) == 0
+    depth_mm = cv2.imread(str(out / "a_depth.png"), cv2.IMREAD_UNCHANGED)
+    assert depth_mm.dtype == np.uint16 and depth_mm.shape == (50, 70)
+    header = read_ply_header(out / "a.ply")
+    assert header["format"] == "binary_little_endian" and header["vertex"] == 50 * 70
+    dtype = [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    vertices = np.frombuffer((out / "a.ply").read_bytes()[header["header_bytes"]:], dtype=dtype)
+    assert len(vertices) == 50 * 70
+    np.testing.assert_allclose(vertices["z"], depth_mm.reshape(-1) / 1000.0, atol=6e-4)
+    rgb = cv2.imread(str(images / "a.png"))[..., ::-1].reshape(-1, 3)
+    assert np.array_equal(np.stack([vertices["red"], vertices["green"], vertices["blue"]], 1), rgb)
+    # x = (u - cx) / fx * z at pixel (row 10, col 3)
+    v = vertices[10 * 70 + 3]
+    assert v["x"] == pytest.approx((3 - 35) / 60 * v["z"], rel=1e-5)
+    assert np.load(out / "b_coeff.npy").shape == (3, NET_H, NET_W) and (out / "b_normal.png").is_file()
+
+
+def test_write_ply_rejects_bad_shapes(tmp_path):
+    with pytest.raises(ValueError, match="points"):
+        write_ply(tmp_path / "x.ply", np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="colors"):
+        write_ply(tmp_path / "x.ply", np.zeros((4, 3)), np.zeros((4, 3)))
+
+
+@pytest.mark.filterwarnings("ignore::FutureWarning", "ignore::UserWarning")
+@pytest.mark.parametrize("fmt", ["onnx", "torchscript"])
+def test_export_round_trip_matches_eager(tmp_path, checkpoint, fmt):
+    from plnet_plugin.baseline.checkpoint import load_depth_model
+
+    out = tmp_path / ("depth.onnx" if fmt == "onnx" else "depth.pt")
+    assert cli.main(["export", "--checkpoint", str(checkpoint), "--format", fmt, "--out", str(out)]) == 0
+    model, _ = load_depth_model(checkpoint)
+    image = torch.rand(2, 3, NET_H, NET_W, generator=torch.Generator().manual_seed(1))
+    K = torch.tensor([[[70.0, 0, 45.0], [0, 65.0, 33.0], [0, 0, 1]], [[90.0, 0, 50.0], [0, 90.0, 30.0], [0, 0, 1]]])
+    with torch.no_grad():
+        eager = model(image, K)[0]["depth"]
+    if fmt == "onnx":
+        ort = pytest.importorskip("onnxruntime")
+        session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+        exported = torch.from_numpy(session.run(None, {"image": image.numpy(), "K": K.numpy()})[0])
+    else:
+        exported = torch.jit.load(str(out))(image, K)
+    assert exported.shape == (2, 1, NET_H, NET_W)
+    torch.testing.assert_close(exported, eager, rtol=1e-4, atol=1e-5)
+    assert not torch.allclose(eager[0], eager[1])  # the two cameras give different depth: K is an input
