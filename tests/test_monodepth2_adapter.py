@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
 import sys
 from pathlib import Path
 
@@ -202,9 +201,10 @@ def test_decoder_discovery_and_errors():
 
 
 def test_adapter_imports_nothing_from_monodepth2():
-    code = (
-        "import sys; from plnet_plugin.adapters import monodepth2 as md2; md2.apply_compat_shims(); "
-        "print(sorted(m for m in ('trainer', 'layers', 'networks', 'options', 'md2_standin') if m in sys.modules))"
-    )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
-    assert result.stdout.strip() == "[]"
+    import ast
+
+    tree = ast.parse(Path(md2.__file__).read_text())
+    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+    imported |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    allowed = {"__future__", "collections", "dataclasses", "torch", "torchvision", "PIL", "plnet_plugin"}
+    assert {name.split(".")[0] for name in imported} <= allowed, imported

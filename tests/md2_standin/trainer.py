@@ -234,4 +234,4 @@ class Trainer:
             disp = outputs[("disp", s)][0]
             if not torch.isfinite(disp).all():
                 raise RuntimeError(f"non-finite disparity at scale {s}")
-        self.logged[mode].append({name: float(value) for name, value in losses.items()})
+        self.logged[mode].append({name: float(value.detach()) for name, value in losses.items()})
