@@ -43,7 +43,8 @@ METHOD_PRESETS: dict[str, dict[str, Any]] = {
 DATASET_PRESETS: dict[str, dict[str, Any]] = {
     "nyu": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 10},
     "folder": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 1},
-    "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 4, "lr_decay_epochs": [3], "frame_step": 1},
+    # CPU-sized; frame_step 5 gives ~3 px parallax at 96x128 (docs/datasets.md)
+    "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 4, "lr_decay_epochs": [3], "frame_step": 5},
 }
 
 

@@ -135,8 +135,11 @@ def build_dataset(config: TrainConfig, prepare: Callable[[dict], None] | None) -
         kwargs["frame_step"] = config.frame_step
     if config.dataset == "synthetic":
         root = Path(config.data) if config.data else default_data_root(config)
-        if config.data is None and not (root / "train").is_dir():
-            data.write_synthetic_dataset(root)
+        if config.data is None:
+            if not dist.is_initialized() or dist.get_rank() == 0:
+                data.write_synthetic_dataset(root, "train")  # cheap when the scenes already exist
+            if dist.is_initialized():
+                dist.barrier()
         return data.SyntheticIndoor(root, "train", **kwargs)
     if config.data is None:
         raise ValueError(f"--data is required for dataset {config.dataset!r}")
@@ -448,15 +451,17 @@ class Trainer:
         try:
             while self.step < self.total_steps:
                 epoch, position = divmod(self.step, self.steps_per_epoch)
+                tic = time.perf_counter()
                 for batch in self.make_loader(epoch, position):
-                    tic = time.perf_counter()
                     scalars = self.train_step(batch)
-                    seconds = time.perf_counter() - tic
-                    images = cfg.batch_size * self.world_size / max(seconds, 1e-9)
+                    toc = time.perf_counter()  # images/s include data loading
+                    images = cfg.batch_size * self.world_size / max(toc - tic, 1e-9)
+                    tic = toc
                     rate = images if rate is None else 0.9 * rate + 0.1 * images
                     scalars.update(lr=self.scheduler.get_last_lr()[0], images_per_s=rate, epoch=float(epoch))
+                    bar.set_postfix({k.split("/")[-1]: f"{v:.4g}" for k, v in scalars.items() if k.startswith("loss")}
+                                    | {"img/s": f"{rate:.1f}"}, refresh=False)
                     bar.update(1)
-                    bar.set_postfix({k.split("/")[-1]: f"{v:.4g}" for k, v in scalars.items() if k.startswith("loss")} | {"img/s": f"{rate:.1f}"})
                     last = self.step >= self.total_steps
                     if self.is_main and (self.step % cfg.log_every == 0 or last):
                         metrics.write(json.dumps({"step": self.step, **scalars}) + "\n")

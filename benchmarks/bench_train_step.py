@@ -1,0 +1,130 @@
+"""Cost of a PLNet training step against a baseline step: batch 4, 192x256, CPU, priors cached.
+
+Both runs train the same ResNet-18 depth + pose networks on the same batches. The PLNet step adds
+what the adapter adds through the hooks: the planar head, L_cos, keyset sampling on the device
+(N_p 512, N_l 128) and L_pc + L_lc; the prior label maps come from the on-disk cache (filled once
+before timing), as in a normal PLNet run. Compared variants:
+
+- ``baseline``: ``--method baseline`` (disparity head, L_ds, Monodepth2's per-pixel min with
+  auto-masking, which costs two extra SSIM evaluations);
+- ``baseline-sum``: Tab. 3 row (b), disparity head + L_ds with PLNet's summed photometric term,
+  so the ratio against it isolates the price of the priors;
+- ``plnet``: ``--method plnet`` (Tab. 3 row l).
+
+The batches are loaded before timing (data loading is measured by ``bench_loader.py``); the
+first ``--warmup`` steps are not timed; each variant's steps are interleaved with the others'
+in rounds to spread machine load evenly. Prints a table and writes
+``benchmarks/results/train_step.json``.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_train_step.py [--steps 10] [--data DATA_ROOT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from plnet_plugin.baseline.config import TrainConfig
+from plnet_plugin.baseline.trainer import Trainer
+
+VARIANTS = {
+    "baseline": {"method": "baseline"},
+    "baseline-sum": {"method": "baseline", "photometric": "sum"},
+    "plnet": {"method": "plnet"},
+}
+
+
+def make_trainer(data: Path, out: Path, batch_size: int, height: int, width: int, **flags) -> Trainer:
+    cfg = TrainConfig(
+        dataset="synthetic", data=str(data), height=height, width=width, batch_size=batch_size,
+        max_steps=1, out=str(out), progress=False, device="cpu", seed=0, **flags,
+    )
+    return Trainer(cfg)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--data", type=Path, default=None, help="synthetic dataset root (default: generate 1 scene)")
+    parser.add_argument("--steps", type=int, default=10, help="timed steps per variant")
+    parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--batch-size", type=int, default=4)
+    parser.add_argument("--height", type=int, default=192)
+    parser.add_argument("--width", type=int, default=256)
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "train_step.json")
+    args = parser.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="bench_train_step_"))
+    data = args.data
+    if data is None:
+        from plnet_plugin.data import write_synthetic_dataset
+
+        data = tmp / "data"
+        write_synthetic_dataset(data, "train", scenes=1, frames=40, progress=False)
+
+    trainers = {name: make_trainer(data, tmp / name, args.batch_size, args.height, args.width, **flags)
+                for name, flags in VARIANTS.items()}
+    # PLNet's batches carry the prior labels (its prepare hook reads -- or on this first pass fills --
+    # the cache); the other variants get the same samples without them.
+    tic = time.perf_counter()
+    loader = trainers["plnet"].make_loader(0, 0)
+    batches = [b for _, b in zip(range(args.warmup + args.steps), loader)]
+    fill_seconds = time.perf_counter() - tic
+    tic = time.perf_counter()
+    cached = [b for _, b in zip(range(args.warmup + args.steps), trainers["plnet"].make_loader(0, 0))]
+    cached_seconds = time.perf_counter() - tic
+    assert all(torch.equal(a["plane_labels"], b["plane_labels"]) for a, b in zip(batches, cached))
+    times: dict[str, list[float]] = {name: [] for name in VARIANTS}
+    cpu: dict[str, list[float]] = {name: [] for name in VARIANTS}
+    for i, batch in enumerate(cached):
+        for name, trainer in trainers.items():
+            clean = batch if name == "plnet" else {k: v for k, v in batch.items() if not k.endswith("_labels")}
+            wall, proc = time.perf_counter(), time.process_time()
+            trainer.train_step(clean)
+            if i >= args.warmup:
+                times[name].append(time.perf_counter() - wall)
+                cpu[name].append(time.process_time() - proc)
+    rows = []
+    base = statistics.median(times["baseline"])
+    base_sum = statistics.median(times["baseline-sum"])
+    for name in VARIANTS:
+        median = statistics.median(times[name])
+        rows.append({
+            "variant": name,
+            "median_step_s": median,
+            "min_step_s": min(times[name]),
+            "median_cpu_s": statistics.median(cpu[name]),
+            "ratio_vs_baseline": median / base,
+            "ratio_vs_baseline_sum": median / base_sum,
+            "images_per_s": args.batch_size / median,
+        })
+    print(f"batch {args.batch_size}, {args.height}x{args.width}, CPU, {args.steps} timed steps per variant "
+          f"(torch threads {torch.get_num_threads()})")
+    print(f"{'variant':<14}{'median s':>10}{'min s':>9}{'cpu s':>9}{'x base':>8}{'x base-sum':>12}{'img/s':>8}")
+    for r in rows:
+        print(f"{r['variant']:<14}{r['median_step_s']:>10.3f}{r['min_step_s']:>9.3f}{r['median_cpu_s']:>9.3f}"
+              f"{r['ratio_vs_baseline']:>8.3f}{r['ratio_vs_baseline_sum']:>12.3f}{r['images_per_s']:>8.2f}")
+    print(f"loading {len(batches)} PLNet batches: {fill_seconds:.1f} s computing+caching priors, "
+          f"{cached_seconds:.1f} s from the cache")
+    result = {
+        "batch_size": args.batch_size, "resolution": [args.height, args.width], "steps": args.steps,
+        "warmup": args.warmup, "torch_threads": torch.get_num_threads(),
+        "omp_num_threads": os.environ.get("OMP_NUM_THREADS"), "cpu_count": os.cpu_count(),
+        "cpu": platform.machine(), "torch": torch.__version__,
+        "note": "measured on a shared machine; other processes compete for the CPU cores",
+        "prior_loading_s": {"compute_and_cache": fill_seconds, "from_cache": cached_seconds, "batches": len(batches)},
+        "results": rows,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
