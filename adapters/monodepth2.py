@@ -297,6 +297,7 @@ class Monodepth2Inputs(Dataset):
             ``f * frame_step``.
         frame_step: the dataset's frame spacing.
         num_scales: scales 0..num_scales-1 of the pyramid (Monodepth2: 4).
+        size: the trainer's ``(opt.height, opt.width)``; samples of another size raise ValueError.
 
     Each item holds, for f in ``frame_ids`` and s < ``num_scales``: ``("color", f, s)`` and
     ``("color_aug", f, s)`` float (3, H/2^s, W/2^s) (antialiased bilinear resize), ``("K", s)``
@@ -306,7 +307,14 @@ class Monodepth2Inputs(Dataset):
     purpose: Monodepth2's ``compute_depth_losses`` assumes KITTI's image size and crop.
     """
 
-    def __init__(self, dataset: Dataset, frame_ids: Sequence[int], frame_step: int, num_scales: int = 4) -> None:
+    def __init__(
+        self,
+        dataset: Dataset,
+        frame_ids: Sequence[int],
+        frame_step: int,
+        num_scales: int = 4,
+        size: tuple[int, int] | None = None,
+    ) -> None:
         frame_ids = list(frame_ids)
         if not frame_ids or frame_ids[0] != 0 or not all(isinstance(f, int) for f in frame_ids):
             raise ValueError(f"frame_ids must be integers starting with 0 (no stereo 's'), got {frame_ids}")
@@ -316,6 +324,7 @@ class Monodepth2Inputs(Dataset):
         self.frame_ids = frame_ids
         self.frame_step = int(frame_step)
         self.num_scales = int(num_scales)
+        self.size = None if size is None else tuple(size)
 
     def __len__(self) -> int:
         return len(self.dataset)
@@ -341,6 +350,8 @@ class Monodepth2Inputs(Dataset):
         sample = self.dataset[index]
         positions = self._frame_positions(sample["offsets"])
         height, width = sample["color"].shape[-2:]
+        if self.size is not None and (height, width) != self.size:
+            raise ValueError(f"sample {index} is {height}x{width}, the trainer expects {self.size[0]}x{self.size[1]}")
         inputs: dict = {}
         for s in range(self.num_scales):
             size = (height // 2**s, width // 2**s)
@@ -408,7 +419,7 @@ class Attachment:
     val_dataset: Monodepth2Inputs | None
 
 
-def _loader(dataset: Monodepth2Inputs, opt, device: torch.device, shuffle: bool, seed: int) -> DataLoader:
+def _loader(dataset: Monodepth2Inputs, opt, device: torch.device, seed: int) -> DataLoader:
     if len(dataset) < opt.batch_size:
         raise ValueError(
             f"a dataset of {len(dataset)} samples is smaller than opt.batch_size={opt.batch_size}; the trainer "
@@ -417,7 +428,7 @@ def _loader(dataset: Monodepth2Inputs, opt, device: torch.device, shuffle: bool,
     return DataLoader(
         dataset,
         batch_size=opt.batch_size,
-        shuffle=shuffle,
+        shuffle=True,
         num_workers=opt.num_workers,
         pin_memory=device.type == "cuda",
         drop_last=True,
@@ -428,10 +439,11 @@ def _loader(dataset: Monodepth2Inputs, opt, device: torch.device, shuffle: bool,
 def _replace_loaders(trainer, train: Dataset, val: Dataset, frame_step: int, seed: int) -> tuple:
     opt = trainer.opt
     num_scales = max(opt.scales) + 1
-    train_inputs = Monodepth2Inputs(train, opt.frame_ids, frame_step, num_scales)
-    val_inputs = Monodepth2Inputs(val, opt.frame_ids, frame_step, num_scales)
-    trainer.train_loader = _loader(train_inputs, opt, trainer.device, True, seed)
-    trainer.val_loader = _loader(val_inputs, opt, trainer.device, True, seed + 1)
+    size = (opt.height, opt.width)
+    train_inputs = Monodepth2Inputs(train, opt.frame_ids, frame_step, num_scales, size)
+    val_inputs = Monodepth2Inputs(val, opt.frame_ids, frame_step, num_scales, size)
+    trainer.train_loader = _loader(train_inputs, opt, trainer.device, seed)
+    trainer.val_loader = _loader(val_inputs, opt, trainer.device, seed + 1)
     trainer.val_iter = iter(trainer.val_loader)
     trainer.num_total_steps = len(train_inputs) // opt.batch_size * opt.num_epochs
     run_epoch = trainer.run_epoch

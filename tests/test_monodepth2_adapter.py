@@ -104,6 +104,8 @@ def test_inputs_follow_monodepth2s_keys_scales_and_frame_ids():
         torch.testing.assert_close(inputs[("inv_K", s)] @ K, torch.eye(4))
         torch.testing.assert_close(inputs[("rays", s)], pp.pixel_rays(K[:3, :3], *size)[0])
     assert inputs["plane_labels"].dtype == torch.int64 and "image_path" not in inputs
+    with pytest.raises(ValueError, match="trainer expects 32x64"):
+        md2.Monodepth2Inputs(PlaneSamples(), [0, -1, 1], frame_step=1, size=(32, 64))[0]
     with pytest.raises(ValueError, match="offset -3"):
         md2.Monodepth2Inputs(PlaneSamples(offsets=(-2, 2)), [0, -1, 1], frame_step=3)[0]
 
