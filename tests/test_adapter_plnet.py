@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 import torch
+from test_trainer import tiny_config, write_tiny_video
 
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.plugins import make_plugin_manager, plugin_names
 from plnet_plugin.baseline.trainer import Trainer
 from plnet_plugin.head import PlanarHead
-from test_trainer import tiny_config, write_tiny_video
 
 
 @pytest.fixture(scope="module")
@@ -40,11 +40,11 @@ def test_plnet_run_uses_the_planar_head_and_lowers_its_loss(tmp_path, video):
 @pytest.mark.parametrize(
     "flags, terms",
     [
-        (dict(method="baseline", smoothness="none"), {"L_pe"}),  # Tab. 3 (a)
-        (dict(method="baseline", photometric="sum", w_pc=2.0), {"L_pe", "L_ds", "L_pc"}),  # (c)
-        (dict(method="baseline", photometric="sum", w_pc=2.0, w_lc=0.5), {"L_pe", "L_ds", "L_pc", "L_lc"}),  # (d)
-        (dict(method="plnet", smoothness="none", w_pc=0, w_lc=0), {"L_pe"}),  # (e)
-        (dict(method="plnet", w_pc=0), {"L_pe", "L_cos", "L_lc"}),  # (j)
+        ({"method": "baseline", "smoothness": "none"}, {"L_pe"}),  # Tab. 3 (a)
+        ({"method": "baseline", "photometric": "sum", "w_pc": 2.0}, {"L_pe", "L_ds", "L_pc"}),  # (c)
+        ({"method": "baseline", "photometric": "sum", "w_pc": 2.0, "w_lc": 0.5}, {"L_pe", "L_ds", "L_pc", "L_lc"}),  # (d)
+        ({"method": "plnet", "smoothness": "none", "w_pc": 0, "w_lc": 0}, {"L_pe"}),  # (e)
+        ({"method": "plnet", "w_pc": 0}, {"L_pe", "L_cos", "L_lc"}),  # (j)
     ],
 )
 def test_ablation_rows_select_exactly_their_terms(tmp_path, video, flags, terms):
@@ -52,7 +52,7 @@ def test_ablation_rows_select_exactly_their_terms(tmp_path, video, flags, terms)
     trainer = Trainer(cfg)
     batch = trainer.to_device(next(iter(trainer.make_loader(0, 0))))
     trainer.pm.hook.plnet_on_batch(batch=batch, config=trainer.cfg, generator=trainer.generator)
-    _, got, outputs = trainer.compute_losses(batch)
+    _, got, _ = trainer.compute_losses(batch)
     assert set(got) == terms
     head_type = PlanarHead if trainer.cfg.head == "planar" else torch.nn.Module
     assert isinstance(trainer.model.depth.decoder.heads["0"], head_type)

@@ -9,10 +9,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from test_trainer import HEIGHT, WIDTH, write_tiny_video
 
 from plnet_plugin.baseline.checkpoint import load_checkpoint
 from plnet_plugin.baseline.hookspec import hookimpl
-from test_trainer import HEIGHT, WIDTH, write_tiny_video
 
 
 @hookimpl

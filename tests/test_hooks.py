@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 import torch
+from test_trainer import HEIGHT, WIDTH, tiny_config, write_tiny_video
 
 from plnet_plugin.baseline import hookspec
 from plnet_plugin.baseline.hookspec import hookimpl
 from plnet_plugin.baseline.plugins import PrepareSample, make_plugin_manager
 from plnet_plugin.baseline.trainer import Trainer
-from test_trainer import HEIGHT, WIDTH, tiny_config, write_tiny_video
 
 
 class Recorder:

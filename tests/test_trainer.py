@@ -11,7 +11,11 @@ import numpy as np
 import pytest
 import torch
 
-from plnet_plugin.baseline.checkpoint import CheckpointError, load_checkpoint, load_depth_model
+from plnet_plugin.baseline.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    load_depth_model,
+)
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.hookspec import hookimpl
 from plnet_plugin.baseline.trainer import NonFiniteLossError, ResumableSampler, Trainer
@@ -40,11 +44,11 @@ def write_tiny_video(root: Path, frames: int = 8, shift: int = 2, seed: int = 0)
 
 
 def tiny_config(tmp_path: Path, data: Path, **overrides) -> TrainConfig:
-    values = dict(
-        dataset="synthetic", data=str(data), height=HEIGHT, width=WIDTH, frame_step=1, batch_size=2,
-        max_steps=4, out=str(tmp_path / "run"), progress=False, save_every=100, log_every=1,
-        augment=True, method="baseline", seed=0, device="cpu",
-    )
+    values = {
+        "dataset": "synthetic", "data": str(data), "height": HEIGHT, "width": WIDTH, "frame_step": 1, "batch_size": 2,
+        "max_steps": 4, "out": str(tmp_path / "run"), "progress": False, "save_every": 100, "log_every": 1,
+        "augment": True, "method": "baseline", "seed": 0, "device": "cpu",
+    }
     values.update(overrides)
     return TrainConfig(**values)
 

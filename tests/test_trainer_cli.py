@@ -12,11 +12,11 @@ import time
 from pathlib import Path
 
 import pytest
+from test_trainer import HEIGHT, WIDTH, write_tiny_video
 
 from plnet_plugin.baseline.checkpoint import load_checkpoint
 from plnet_plugin.baseline.cli import add_arguments
 from plnet_plugin.baseline.config import TrainConfig, config_from_args
-from test_trainer import HEIGHT, WIDTH, write_tiny_video
 
 
 def parse(argv: list[str]) -> argparse.Namespace:

@@ -80,7 +80,7 @@ class ResnetEncoder(nn.Module):
             if self.num_input_images > 1 and "conv1.weight" in state:
                 state = dict(state)
                 state["conv1.weight"] = state["conv1.weight"].repeat(1, self.num_input_images, 1, 1) / self.num_input_images
-            missing, unexpected = net.load_state_dict(state, strict=False)
+            missing, _ = net.load_state_dict(state, strict=False)
             missing = [k for k in missing if not k.startswith("fc.")]
             if missing:
                 raise ValueError(

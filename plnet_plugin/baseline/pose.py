@@ -13,7 +13,10 @@ import torch
 from torch import nn
 
 from plnet_plugin.baseline.encoder import ResnetEncoder
-from plnet_plugin.baseline.view_synthesis import invert_transform, transformation_from_parameters
+from plnet_plugin.baseline.view_synthesis import (
+    invert_transform,
+    transformation_from_parameters,
+)
 
 
 class PoseDecoder(nn.Module):

@@ -44,7 +44,11 @@ from plnet_plugin.baseline.checkpoint import (
 )
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.model import build_sfm_model
-from plnet_plugin.baseline.plugins import PrepareSample, make_plugin_manager, plugin_names
+from plnet_plugin.baseline.plugins import (
+    PrepareSample,
+    make_plugin_manager,
+    plugin_names,
+)
 from plnet_plugin.baseline.view_synthesis import warp_source
 from plnet_plugin.geometry import pixel_rays
 
@@ -127,10 +131,10 @@ def build_dataset(config: TrainConfig, prepare: Callable[[dict], None] | None) -
     """
     from plnet_plugin import data
 
-    kwargs = dict(
-        height=config.height, width=config.width, frames=config.frames, augment=config.augment,
-        prepare=prepare, seed=config.seed,
-    )
+    kwargs = {
+        "height": config.height, "width": config.width, "frames": config.frames, "augment": config.augment,
+        "prepare": prepare, "seed": config.seed,
+    }
     if config.frame_step is not None:
         kwargs["frame_step"] = config.frame_step
     if config.dataset == "synthetic":
@@ -156,7 +160,7 @@ def resolve_device(name: str) -> torch.device:
         if not torch.cuda.is_available():
             raise ValueError(f"device {name!r} requested but CUDA is not available")
         if device.index is None:
-            device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
+            device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         torch.cuda.set_device(device)
     return device
 
@@ -184,8 +188,8 @@ class Trainer:
         resume: str | Path | None = None,
     ):
         self.cfg = cfg = config.resolve()
-        self.world_size = int(os.environ.get("WORLD_SIZE", 1))
-        self.rank = int(os.environ.get("RANK", 0))
+        self.world_size = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = int(os.environ.get("RANK", "0"))
         self.device = resolve_device(cfg.device)
         if self.world_size > 1 and not dist.is_initialized():
             backend = "nccl" if self.device.type == "cuda" else "gloo"
