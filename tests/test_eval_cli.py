@@ -209,3 +209,20 @@ def test_export_round_trip_matches_eager(tmp_path, checkpoint, fmt):
     assert exported.shape == (2, 1, NET_H, NET_W)
     torch.testing.assert_close(exported, eager, rtol=1e-4, atol=1e-5)
     assert not torch.allclose(eager[0], eager[1])  # the two cameras give different depth: K is an input
+
+
+def test_exact_line_support_drops_the_background_side_of_an_occluding_edge():
+    from plnet_plugin.evaluation.evaluate import exact_line_support
+
+    height, width = 120, 160
+    K = torch.tensor([[150.0, 0, 79.5], [0, 150.0, 59.5], [0, 0, 1]])
+    rays = pixel_rays(K[None], height, width)[0]
+    depth = torch.full((height, width), 2.0)
+    depth[:, 80:] = 4.0  # the near surface ends at u = 79.5, i.e. x = 0 at Z = 2
+    line_gt = torch.zeros(height, width, dtype=torch.int64)
+    line_gt[10:110, 79:81] = 1  # a 2-px strip on the edge
+    top, bottom = (10 - 59.5) / 150 * 2, (109 - 59.5) / 150 * 2
+    p3d = torch.tensor([[[0.0, top, 2.0], [0.0, bottom, 2.0]]])
+    kept = exact_line_support(line_gt, depth, rays, p3d, K)
+    assert (kept[10:110, 79] == 1).all() and (kept[:, 80] == 0).all()
+    assert kept.sum() == 100

@@ -16,7 +16,10 @@ Per test sample (``color`` (1, 3, H, W) or (3, H, W), ``K`` (3, 3) at the colour
    ground-truth resolution, rays from K, inside ``eval_mask``, on one or two instance sources:
    ``"pseudo"`` — superpixels and LSD lines of the test image itself (the paper's protocol,
    :func:`plnet_plugin.priors.cache.compute_priors` with its defaults, optionally cached on disk) —
-   and ``"exact"`` — the ground-truth plane ids and rasterised line segments of the synthetic data.
+   and ``"exact"`` — the ground-truth plane ids and rasterised line segments of the synthetic data,
+   the latter restricted to the pixels whose ground-truth point lies on the 3-D segment
+   (:func:`exact_line_support`; a rasterised strip along an occluding edge also sees the
+   background).
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ __all__ = [
     "add_arguments",
     "build_test_dataset",
     "evaluate_model",
+    "exact_line_support",
     "main",
     "predict_depth",
     "write_evaluation",
@@ -153,6 +157,44 @@ def _pseudo_labels(rgb_uint8: np.ndarray, name: str, cache: Path | None) -> tupl
     return plane, line
 
 
+def exact_line_support(
+    line_gt: torch.Tensor, depth_gt: torch.Tensor, rays: torch.Tensor, p3d: torch.Tensor, K: torch.Tensor,
+    tolerance_px: float = 1.5,
+) -> torch.Tensor:
+    """Keep the pixels of rasterised ground-truth lines whose ground-truth 3-D point lies on the line.
+
+    A rasterised segment is a 2-px-wide strip; where the line is an occluding edge, half the
+    strip sees the surface behind. Those pixels are dropped: a pixel stays when its point
+    X = Z p is closer to its 3-D segment than ``tolerance_px`` pixel footprints (Z / fx).
+
+    Args:
+        line_gt: int64 (H, W), label i + 1 = segment i.
+        depth_gt: (H, W) metres, 0 = invalid.
+        rays: (3, H, W) at the same resolution.
+        p3d: (L, 2, 3) segment endpoints in camera coordinates (metres).
+        K: (3, 3) intrinsics at (H, W).
+        tolerance_px: allowed distance in pixel footprints (default 1.5).
+
+    Returns:
+        int64 (H, W) labels, 0 where dropped.
+    """
+    labels = line_gt.clone()
+    on = labels > 0
+    if not on.any() or p3d.numel() == 0:
+        return labels
+    index = (labels[on] - 1).clamp(max=p3d.shape[0] - 1)
+    depth = depth_gt[on].to(p3d.dtype)
+    points = depth[:, None] * rays[:, on].T.to(p3d.dtype)
+    start, end = p3d[index, 0], p3d[index, 1]
+    direction = end - start
+    t = ((points - start) * direction).sum(1) / (direction * direction).sum(1).clamp_min(1e-12)
+    closest = start + t.clamp(0, 1)[:, None] * direction
+    distance = torch.linalg.vector_norm(points - closest, dim=1)
+    keep = (distance < tolerance_px * depth / K[0, 0].to(p3d.dtype)) & (depth > 0)
+    labels[on] = torch.where(keep, labels[on], 0)
+    return labels
+
+
 def _to_uint8(image: torch.Tensor) -> np.ndarray:
     return (image.clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).cpu().numpy()
 
@@ -246,7 +288,10 @@ def evaluate_model(
             if "exact" in protocol.structure_labels:
                 if "plane_gt" not in sample or "line_gt" not in sample:
                     raise ValueError(f"protocol {protocol.name!r} scores exact instances: samples need 'plane_gt' and 'line_gt'")
-                sources["exact"] = (sample["plane_gt"], sample["line_gt"])
+                line_gt = sample["line_gt"].to(device).reshape(gt_h, gt_w)
+                if "lines" in sample:
+                    line_gt = exact_line_support(line_gt, gt[0], rays[0], sample["lines"]["p3d"].to(device), K_gt)
+                sources["exact"] = (sample["plane_gt"], line_gt)
             start = time.perf_counter()
             for labels, label_maps in sources.items():
                 for (kind, _), label_map in zip(STRUCTURE_KINDS, label_maps):
