@@ -104,13 +104,15 @@ def reference_line_labels(segments: np.ndarray, height: int, width: int, distanc
 
 
 def _timed(function, *args, **kwargs):
-    start = time.perf_counter()
+    """``function(*args)`` and its (wall, process CPU) seconds as a length-2 array."""
+    start = np.array([time.perf_counter(), time.process_time()])
     result = function(*args, **kwargs)
-    return result, time.perf_counter() - start
+    return result, np.array([time.perf_counter(), time.process_time()]) - start
 
 
 def speed(source: str, seeds: range, noise: float, repeats: int) -> dict:
-    """Per-image milliseconds of each stage, median over pictures x repeats.
+    """Per-image milliseconds of each stage over pictures x repeats: wall-clock median and minimum,
+    and the median process CPU time (less sensitive to other jobs on a shared machine).
 
     ``ours``: superpixels and lines of the 288x384 picture. ``ref``: the same work done the
     reference way at 288x384 (scikit-image, LSD scale 1, the per-pixel loop with numpy scalars,
@@ -138,10 +140,9 @@ def speed(source: str, seeds: range, noise: float, repeats: int) -> dict:
             numpy_labels, t_loop = _timed(reference_line_labels, segments, *rgb.shape[:2], arithmetic="numpy")
             agree &= bool(np.array_equal(float_labels, labels)) and bool(np.array_equal(numpy_labels, labels))
             segments_large, t_lsd_large = _timed(detect_segments, gray_large, 0.1, 1.0, "none")
-            start = time.perf_counter()
-            cv2.resize(reference_line_labels(segments_large, 448, 608, arithmetic="numpy"), (384, 288),
-                       interpolation=cv2.INTER_NEAREST)
-            t_loop_large = time.perf_counter() - start
+            large_labels, t_loop_large = _timed(reference_line_labels, segments_large, 448, 608, arithmetic="numpy")
+            _, t_resize = _timed(cv2.resize, large_labels, (384, 288), interpolation=cv2.INTER_NEAREST)
+            t_loop_large = t_loop_large + t_resize
             for key, value in (
                 ("ours_superpixels", t_sp), ("ours_lines_incl_rasterize", t_lines), ("ours_rasterize", t_raster),
                 ("ours_total", t_sp + t_lines), ("ref_felzenszwalb", t_fz), ("ref_lsd", t_lsd),
@@ -151,11 +152,15 @@ def speed(source: str, seeds: range, noise: float, repeats: int) -> dict:
                 ("ref_shipped_total", t_fz + t_lsd_large + t_loop_large),
             ):
                 stages.setdefault(key, []).append(value)
-    result = {f"{key}_ms": 1000 * float(np.median(values)) for key, values in stages.items()}
-    result.update({f"{key}_min_ms": 1000 * float(np.min(values)) for key, values in stages.items()})
+    result = {}
+    for key, values in stages.items():
+        values = np.stack(values)  # (runs, 2): wall, process CPU
+        result[f"{key}_ms"] = 1000 * float(np.median(values[:, 0]))
+        result[f"{key}_min_ms"] = 1000 * float(np.min(values[:, 0]))
+        result[f"{key}_cpu_ms"] = 1000 * float(np.median(values[:, 1]))
     for name in ("ref", "ref_float", "ref_shipped"):
-        result[f"speedup_vs_{name}"] = result[f"{name}_total_ms"] / result["ours_total_ms"]
-        result[f"speedup_vs_{name}_min"] = result[f"{name}_total_min_ms"] / result["ours_total_min_ms"]
+        for suffix in ("", "_min", "_cpu"):
+            result[f"speedup_vs_{name}{suffix}"] = result[f"{name}_total{suffix}_ms"] / result[f"ours_total{suffix}_ms"]
     result["line_labels_identical_to_reference_loop"] = agree
     return result
 
@@ -259,10 +264,12 @@ def main(argv: list[str] | None = None) -> int:
         timing[source] = speed(source, seeds, args.noise, args.repeats)
         print(f"speed per 288x384 {source} picture (median of {args.images} pictures x {args.repeats} runs, 1 thread)")
         t = timing[source]
-        print(_table([{"stage": key[:-3], "median_ms": value, "min_ms": t[f"{key[:-3]}_min_ms"]}
-                      for key, value in t.items() if key.endswith("_ms") and not key.endswith("_min_ms")]))
-        print("speedup (median / min): " + ", ".join(
-            f"vs {name} {t[f'speedup_vs_{name}']:.1f}x / {t[f'speedup_vs_{name}_min']:.1f}x" for name in ("ref", "ref_float", "ref_shipped")))
+        print(_table([{"stage": key[:-3], "median_ms": value, "min_ms": t[f"{key[:-3]}_min_ms"],
+                       "cpu_median_ms": t[f"{key[:-3]}_cpu_ms"]}
+                      for key, value in t.items() if key.endswith("_ms") and not key.endswith(("_min_ms", "_cpu_ms"))]))
+        print("speedup (wall median / wall min / CPU median): " + ", ".join(
+            f"vs {name} {t[f'speedup_vs_{name}']:.1f}x / {t[f'speedup_vs_{name}_min']:.1f}x / {t[f'speedup_vs_{name}_cpu']:.1f}x"
+            for name in ("ref", "ref_float", "ref_shipped")))
         print("line labels identical to the reference loops: "
               f"{timing[source]['line_labels_identical_to_reference_loop']}\n")
     for source in sources:
