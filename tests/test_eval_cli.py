@@ -226,3 +226,49 @@ def test_exact_line_support_drops_the_background_side_of_an_occluding_edge():
     kept = exact_line_support(line_gt, depth, rays, p3d, K)
     assert (kept[10:110, 79] == 1).all() and (kept[:, 80] == 0).all()
     assert kept.sum() == 100
+
+
+def write_pose_pairs(root, rng):
+    poses = {}
+    for frame, angle in (("0", 0.0), ("10", 0.2), ("20", 0.4)):
+        pose = np.eye(4)
+        pose[:3, :3] = cv2.Rodrigues(np.array([0.0, angle, 0.0]))[0]
+        pose[:3, 3] = (0.1 * float(frame) / 10, 0.0, 0.02)
+        poses[frame] = pose
+        for sub in ("pose", "color"):
+            (root / "scene0001_00" / sub).mkdir(parents=True, exist_ok=True)
+        np.savetxt(root / "scene0001_00" / "pose" / f"{frame}.txt", pose)
+        cv2.imwrite(str(root / "scene0001_00" / "color" / f"{frame}.jpg"), rng.integers(0, 256, (48, 64, 3), dtype=np.uint8))
+    (root / "pairs.txt").write_text("scene0001_00 0 10\nscene0001_00 10 20\n")
+    return poses
+
+
+class IdentityPose(nn.Module):
+    def forward(self, earlier, later):
+        assert earlier.shape == later.shape == (1, 3, NET_H, NET_W)
+        return torch.eye(4).expand(earlier.shape[0], 4, 4)
+
+
+def test_evaluate_pose_equals_direct_pose_errors(tmp_path):
+    from plnet_plugin.data import ScanNetPoseTest
+    from plnet_plugin.evaluation.evaluate import evaluate_pose
+
+    poses = write_pose_pairs(tmp_path, np.random.default_rng(0))
+    results = evaluate_pose(IdentityPose(), ScanNetPoseTest(tmp_path), NET_H, NET_W, progress=False)
+    T_gt = torch.from_numpy(np.stack([np.linalg.solve(poses["10"], poses["0"]), np.linalg.solve(poses["20"], poses["10"])]))
+    direct = metrics.pose_errors(T_gt, torch.eye(4, dtype=torch.float64).expand(2, 4, 4))
+    torch.testing.assert_close(results["rot_deg"], direct["rot_deg"])
+    assert results["mean_rot_deg"] == pytest.approx(np.degrees(0.2), rel=1e-6)  # each pair turns 0.2 rad about y
+    torch.testing.assert_close(results["t_cm"], direct["t_cm"])
+    assert results["num_pairs"] == 2 and results["per_pair"][1]["name"] == "scene0001_00 10 20"
+
+
+def test_plnet_eval_scannet_pose_writes_metrics(tmp_path, checkpoint):
+    write_pose_pairs(tmp_path / "pose", np.random.default_rng(1))
+    out = tmp_path / "eval"
+    assert cli.main(["eval", "--checkpoint", str(checkpoint), "--data", str(tmp_path / "pose"), "--dataset",
+                     "scannet-pose", "--out", str(out), "--no-progress", "--device", "cpu"]) == 0
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["num_pairs"] == 2 and np.isfinite(summary["mean_rot_deg"])
+    assert len(list(csv.DictReader((out / "per_pair.csv").open()))) == 2
+    assert "| mean |" in (out / "report.md").read_text()

@@ -52,7 +52,9 @@ __all__ = [
     "add_arguments",
     "build_test_dataset",
     "evaluate_model",
+    "evaluate_pose",
     "exact_line_support",
+    "load_pose_net",
     "main",
     "predict_depth",
     "write_evaluation",
@@ -343,6 +345,63 @@ def evaluate_model(
     return results
 
 
+@torch.no_grad()
+def evaluate_pose(pose_net, dataset, height: int, width: int, device: str | torch.device = "cpu",
+                  max_pairs: int | None = None, progress: bool = True) -> dict:
+    """Relative-pose errors of a pose network on frame pairs (the ScanNet pose protocol).
+
+    Args:
+        pose_net: ``pose_net(earlier, later) -> (B, 4, 4)`` mapping points of the first frame's
+            camera into the second's (the bundled ``PoseNet``).
+        dataset: yields ``color`` (2, 3, H, W) and ``pose_gt`` (4, 4) = inv(P_2) P_1
+            (:class:`~plnet_plugin.data.scannet.ScanNetPoseTest`).
+        height, width: the network's input size; frames are resized to it.
+        device: where the network runs.
+        max_pairs: score only the first N pairs.
+        progress: tqdm progress bar.
+
+    Returns:
+        :func:`plnet_plugin.metrics.pose_errors` of all pairs (per-pair tensors and means) plus
+        ``num_pairs`` and ``per_pair`` rows.
+    """
+    from plnet_plugin.metrics import pose_errors
+
+    if max_pairs is not None:
+        dataset = Subset(dataset, range(min(int(max_pairs), len(dataset))))
+    was_training = pose_net.training
+    pose_net = pose_net.to(device).eval()
+    names, predicted, truth = [], [], []
+    iterator = DataLoader(dataset, batch_size=None, shuffle=False)
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, total=len(dataset), desc="pose", unit="pair")
+    for position, sample in enumerate(iterator):
+        frames = F.interpolate(sample["color"].to(device), size=(height, width), mode="bilinear",
+                               align_corners=False, antialias=True)
+        predicted.append(pose_net(frames[:1], frames[1:])[0].double().cpu())
+        truth.append(sample["pose_gt"].double())
+        names.append(str(sample.get("name", position)))
+    pose_net.train(was_training)
+    errors = pose_errors(torch.stack(truth), torch.stack(predicted))
+    rows = [{"name": name, **{k: float(errors[k][i]) for k in ("rot_deg", "t_deg", "t_cm")}} for i, name in enumerate(names)]
+    return {**errors, "num_pairs": len(rows), "per_pair": rows}
+
+
+def load_pose_net(path: str | Path, map_location: str | torch.device = "cpu"):
+    """The pose network of a ``plnet train`` checkpoint and the training resolution ``(net, (H, W))``."""
+    from plnet_plugin.baseline.checkpoint import load_checkpoint, load_state
+    from plnet_plugin.baseline.config import TrainConfig
+    from plnet_plugin.baseline.pose import PoseNet
+
+    ckpt = load_checkpoint(path, map_location, required=("config", "model"))
+    config = TrainConfig.from_dict(ckpt["config"]).resolve()
+    net = PoseNet(config.num_layers, None)
+    prefix = "pose."
+    load_state(net, {k[len(prefix):]: v for k, v in ckpt["model"].items() if k.startswith(prefix)}, "pose network", path)
+    return net.to(map_location).eval(), (config.height, config.width)
+
+
 def build_test_dataset(kind: str, data: str | Path, protocol: str | None = None, splits: str | Path | None = None):
     """The test set of a CLI ``--dataset`` choice and its default evaluation protocol.
 
@@ -449,12 +508,13 @@ def write_evaluation(results: dict, out: str | Path, name: str = "ours", extra: 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", required=True, help="checkpoint written by plnet train (RUN/checkpoints/last.pt)")
     parser.add_argument("--data", required=True, help="test data: nyu2_test folder, labeled .mat, ScanNet folder, synthetic root")
-    parser.add_argument("--dataset", default="auto", choices=["auto", "nyu", "nyu-mat", "scannet", "synthetic"])
+    parser.add_argument("--dataset", default="auto", choices=["auto", "nyu", "nyu-mat", "scannet", "scannet-pose", "synthetic"],
+                        help="test set layout (default: guessed from --data); scannet-pose scores the pose network")
     parser.add_argument("--protocol", default=None, choices=["plnet", "p2net"], help="NYU protocol (default plnet)")
     parser.add_argument("--splits", default=None, help="official splits.mat for --dataset nyu-mat")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
-    parser.add_argument("--max-images", type=int, default=None, help="evaluate the first N images only")
+    parser.add_argument("--max-images", type=int, default=None, help="evaluate the first N images (pose: pairs) only")
     parser.add_argument("--figures", type=int, default=4, help="images with figures (default 4)")
     parser.add_argument("--prior-cache", default=None, help="folder caching pseudo prior labels (default OUT/priors)")
     parser.add_argument("--no-structure", action="store_true", help="depth metrics only")
@@ -462,9 +522,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true")
 
 
+def _main_pose(args: argparse.Namespace) -> int:
+    from plnet_plugin.data.scannet import ScanNetPoseTest
+
+    net, (height, width) = load_pose_net(args.checkpoint, args.device)
+    results = evaluate_pose(net, ScanNetPoseTest(args.data), height, width, args.device, args.max_images,
+                            not args.no_progress)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {k: v for k, v in results.items() if not isinstance(v, (torch.Tensor, list))}
+    summary.update(checkpoint=str(args.checkpoint), data=str(args.data), protocol="scannet-pose")
+    (out / "metrics.json").write_text(json.dumps(_json_ready(summary), indent=2) + "\n")
+    with (out / "per_pair.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=["name", "rot_deg", "t_deg", "t_cm"])
+        writer.writeheader()
+        writer.writerows(results["per_pair"])
+    table = ["# Pose evaluation", "", f"{results['num_pairs']} pairs; translation in cm after the least-squares "
+             "scale on the prediction.", "", "| | rot (deg) | t dir (deg) | t (cm) |", "|---|---|---|---|"]
+    for stat in ("mean", "median"):
+        table.append(f"| {stat} | " + " | ".join(f"{results[f'{stat}_{k}']:.3f}" for k in ("rot_deg", "t_deg", "t_cm")) + " |")
+    (out / "report.md").write_text("\n".join(table) + "\n")
+    print(f"{results['num_pairs']} pairs: rot {results['mean_rot_deg']:.3f} deg, t dir {results['mean_t_deg']:.3f} deg, "
+          f"t {results['mean_t_cm']:.3f} cm (means); wrote {out / 'metrics.json'}")
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
     from plnet_plugin.baseline.checkpoint import load_depth_model
 
+    if args.dataset == "scannet-pose":
+        return _main_pose(args)
     model, config = load_depth_model(args.checkpoint, map_location=args.device)
     dataset, protocol_name = build_test_dataset(args.dataset, args.data, args.protocol, args.splits)
     protocol = PROTOCOLS[protocol_name]
