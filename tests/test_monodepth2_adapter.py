@@ -157,6 +157,22 @@ def test_baseline_keeps_monodepth2s_network_and_losses_on_our_data():
     assert trainer.logged["train"]
 
 
+def test_named_synthetic_dataset_feeds_the_trainer(tmp_path):
+    from plnet_plugin.data import write_synthetic_dataset
+    from plnet_plugin.data.sequence import SYNTHETIC_FRAME_STEP
+
+    frames = 2 * SYNTHETIC_FRAME_STEP + 4   # four three-frame clips at the reader's default step
+    for split in ("train", "test"):
+        write_synthetic_dataset(tmp_path, split, scenes=1, frames=frames, height=H, width=W, progress=False)
+    trainer = make_trainer()
+    attachment = md2.attach(trainer, dataset="synthetic", data=tmp_path)
+    assert len(attachment.train_dataset) == 4 and attachment.train_dataset.frame_step == SYNTHETIC_FRAME_STEP
+    inputs = next(iter(trainer.train_loader))
+    assert inputs[("color", -1, 0)].shape == (2, 3, H, W) and inputs["line_labels"].shape == (2, H, W)
+    _, losses = trainer.process_batch(inputs)
+    assert torch.isfinite(losses["loss"]) and {"loss/cos", "loss/pc", "loss/lc"} <= set(losses)
+
+
 def test_named_folder_dataset_with_plnet_priors_feeds_the_trainer(tmp_path):
     rng = np.random.default_rng(0)
     for i in range(6):   # a textured two-wall picture drifting right by one pixel per frame
