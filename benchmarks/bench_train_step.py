@@ -66,7 +66,7 @@ def main() -> None:
         from plnet_plugin.data import write_synthetic_dataset
 
         data = tmp / "data"
-        write_synthetic_dataset(data, "train", scenes=1, frames=40, progress=False)
+        write_synthetic_dataset(data, "train", scenes=1, frames=80, progress=False)
 
     trainers = {name: make_trainer(data, tmp / name, args.batch_size, args.height, args.width, **flags)
                 for name, flags in VARIANTS.items()}
@@ -93,23 +93,32 @@ def main() -> None:
     rows = []
     base = statistics.median(times["baseline"])
     base_sum = statistics.median(times["baseline-sum"])
+    base_cpu, base_sum_cpu = statistics.median(cpu["baseline"]), statistics.median(cpu["baseline-sum"])
+    if min(len(t) for t in times.values()) < args.steps:
+        raise SystemExit(f"the dataset gave only {len(cached)} batches; pass a larger --data")
     for name in VARIANTS:
         median = statistics.median(times[name])
+        median_cpu = statistics.median(cpu[name])
         rows.append({
             "variant": name,
             "median_step_s": median,
             "min_step_s": min(times[name]),
-            "median_cpu_s": statistics.median(cpu[name]),
+            "median_cpu_s": median_cpu,
             "ratio_vs_baseline": median / base,
             "ratio_vs_baseline_sum": median / base_sum,
+            "cpu_ratio_vs_baseline": median_cpu / base_cpu,
+            "cpu_ratio_vs_baseline_sum": median_cpu / base_sum_cpu,
             "images_per_s": args.batch_size / median,
         })
     print(f"batch {args.batch_size}, {args.height}x{args.width}, CPU, {args.steps} timed steps per variant "
           f"(torch threads {torch.get_num_threads()})")
-    print(f"{'variant':<14}{'median s':>10}{'min s':>9}{'cpu s':>9}{'x base':>8}{'x base-sum':>12}{'img/s':>8}")
+    print("wall = median wall-clock s/step, cpu = median process CPU s/step; ratios of medians")
+    print(f"{'variant':<14}{'wall':>8}{'min':>8}{'cpu':>8}{'wall/base':>11}{'wall/b-sum':>12}"
+          f"{'cpu/base':>10}{'cpu/b-sum':>11}{'img/s':>8}")
     for r in rows:
-        print(f"{r['variant']:<14}{r['median_step_s']:>10.3f}{r['min_step_s']:>9.3f}{r['median_cpu_s']:>9.3f}"
-              f"{r['ratio_vs_baseline']:>8.3f}{r['ratio_vs_baseline_sum']:>12.3f}{r['images_per_s']:>8.2f}")
+        print(f"{r['variant']:<14}{r['median_step_s']:>8.3f}{r['min_step_s']:>8.3f}{r['median_cpu_s']:>8.3f}"
+              f"{r['ratio_vs_baseline']:>11.3f}{r['ratio_vs_baseline_sum']:>12.3f}"
+              f"{r['cpu_ratio_vs_baseline']:>10.3f}{r['cpu_ratio_vs_baseline_sum']:>11.3f}{r['images_per_s']:>8.2f}")
     print(f"loading {len(batches)} PLNet batches: {fill_seconds:.1f} s computing+caching priors, "
           f"{cached_seconds:.1f} s from the cache")
     result = {

@@ -87,9 +87,10 @@ def test_baseline_overfits_two_samples(tmp_path, video):
 
 
 def test_train_writes_logs_config_and_a_loadable_checkpoint(tmp_path, video):
-    trainer = Trainer(tiny_config(tmp_path, video, max_steps=3))
+    trainer = Trainer(tiny_config(tmp_path, video, max_steps=3, tensorboard=True))
     summary = trainer.train()
     run = Path(summary["out"])
+    assert list((run / "tensorboard").glob("events.out.tfevents.*"))
     rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     assert [r["step"] for r in rows] == [1, 2, 3]
     assert all(np.isfinite(r["loss"]) and r["images_per_s"] > 0 for r in rows)
@@ -176,3 +177,17 @@ def test_nonfinite_loss_skips_the_step_and_stops_after_a_streak(tmp_path, video)
         warnings.simplefilter("ignore", RuntimeWarning)
         with pytest.raises(NonFiniteLossError, match="3 consecutive"):
             stopping.train()
+
+
+def test_init_starts_a_five_frame_run_from_three_frame_weights_with_a_fresh_optimiser(tmp_path, video):
+    three = Trainer(tiny_config(tmp_path / "3f", video, max_steps=1))
+    three.train()
+    five = Trainer(tiny_config(tmp_path / "5f", video, frames=5, max_steps=1, init=str(three.ckpt_dir / "last.pt")))
+    assert five.step == 0 and not five.optimizer.state_dict()["state"]
+    for key, value in weights(three.model).items():
+        assert torch.equal(weights(five.model)[key], value), key
+    batch = next(iter(five.make_loader(0, 0)))
+    assert batch["color"].shape[1] == 5
+    five.train_step(batch)
+    with pytest.raises(CheckpointError, match="head"):
+        Trainer(tiny_config(tmp_path / "x", video, method="plnet", init=str(three.ckpt_dir / "last.pt")))

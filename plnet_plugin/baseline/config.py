@@ -94,6 +94,8 @@ class TrainConfig:
     lr_decay_epochs: list[int] | None = _opt(None, "epochs after which lr is multiplied by lr_gamma", nargs="+")
     lr_gamma: float = _opt(0.1, "lr decay factor")
     max_steps: int | None = _opt(None, "stop after this many steps (overrides epochs)")
+    init: str | None = _opt(None, "start from the weights of this checkpoint with a fresh optimiser and schedule "
+                                  "(e.g. 5-frame fine-tuning from a 3-frame run)")
     seed: int = _opt(0, "seed of every random draw (data order, augmentation, keysets, init)")
     device: str = _opt("auto", "cpu, cuda, cuda:N or auto")
     amp: bool = _opt(False, "mixed precision (CUDA only)")

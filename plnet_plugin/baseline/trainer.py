@@ -229,6 +229,8 @@ class Trainer:
         self.nonfinite_streak = 0
         if resume is not None:
             self.resume(self.ckpt_dir / "last.pt" if str(resume) == "last" else Path(resume))
+        elif cfg.init is not None:
+            self.initialise_from(Path(cfg.init))
         self.ddp_model = self.model
         if self.world_size > 1:
             self.ddp_model = torch.nn.parallel.DistributedDataParallel(
@@ -277,6 +279,23 @@ class Trainer:
             for tmp in self.ckpt_dir.glob(".*.tmp"):
                 tmp.unlink(missing_ok=True)
 
+    def check_compatible(self, path: Path, stored: dict, ignore: tuple[str, ...] = ()) -> None:
+        """Raise :class:`CheckpointError` when a checkpoint's architecture differs from this run's."""
+        diff = {k: (stored.get(k), getattr(self.cfg, k)) for k in ARCHITECTURE_FIELDS
+                if k not in ignore and stored.get(k) != getattr(self.cfg, k)}
+        if diff:
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} is incompatible with this run: "
+                + ", ".join(f"{k}: checkpoint {a!r} vs run {b!r}" for k, (a, b) in diff.items())
+            )
+
+    def initialise_from(self, path: Path) -> None:
+        """Load only the depth + pose weights of a checkpoint (``--init``); the optimiser, schedule,
+        step and RNG states start fresh. The number of frames may differ (3 -> 5 fine-tuning)."""
+        ckpt = load_checkpoint(path, self.device, required=("config", "model"))
+        self.check_compatible(path, ckpt["config"], ignore=("frames",))
+        load_state(self.model, ckpt["model"], "model", path)
+
     def resume(self, path: Path) -> None:
         """Continue from ``path``: weights, optimiser, scheduler, RNG states and data position.
 
@@ -284,13 +303,7 @@ class Trainer:
             CheckpointError: missing/corrupt file, or a checkpoint of a different architecture.
         """
         ckpt = load_checkpoint(path, self.device, required=REQUIRED_KEYS)
-        stored = ckpt["config"]
-        diff = {k: (stored.get(k), getattr(self.cfg, k)) for k in ARCHITECTURE_FIELDS if stored.get(k) != getattr(self.cfg, k)}
-        if diff:
-            raise CheckpointError(
-                f"checkpoint {str(path)!r} is incompatible with this run: "
-                + ", ".join(f"{k}: checkpoint {a!r} vs run {b!r}" for k, (a, b) in diff.items())
-            )
+        self.check_compatible(path, ckpt["config"])
         load_state(self.model, ckpt["model"], "model", path)
         try:
             self.optimizer.load_state_dict(ckpt["optimizer"])
