@@ -1,0 +1,163 @@
+"""``plnet demo``: the whole pipeline in one command, on a fresh machine, with nothing downloaded.
+
+1. render a small synthetic indoor video set (train and held-out test rooms) into ``OUT/data``;
+2. train the bundled baseline (``--method baseline``: Monodepth2-style sigmoid disparity, L_ds,
+   per-pixel minimum photometric loss with auto-masking) and PLNet (``--method plnet``: planar
+   head, L_cos, L_pc, L_lc, summed photometric loss) for the same few steps from scratch;
+3. evaluate both on the test rooms (``synthetic`` protocol of ``plnet eval``: depth, and flatness
+   and straightness on the paper's pseudo instances and on the exact ground truth);
+4. print the side-by-side table and write ``OUT/demo.json``, ``OUT/demo.md`` and the figures
+   ``OUT/figures/demo_depth.png`` (RGB | depth | ground truth | error, baseline above PLNet),
+   ``OUT/figures/demo_structure.png`` (plane / line deviation maps on exact instances) and
+   ``OUT/figures/demo_points.png`` (point clouds, with matplotlib).
+
+Defaults take about 5 minutes on 2 CPU cores (see ``docs/experiments.md``); progress bars show
+every stage. A second call reuses the data and finished runs in ``OUT``. Example::
+
+    plnet demo --out plnet_demo
+    plnet demo --steps 2 --train-frames 12 --test-frames 2     # smoke test, seconds
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from plnet_plugin.evaluation.ablation import (
+    AblationBudget,
+    attach_rays,
+    evaluate_checkpoint,
+    point_cloud_figure,
+    prepare_data,
+    test_dataset,
+    train_config,
+    train_run,
+)
+
+#: the two methods, shown in this order: (column title, TrainConfig method preset)
+METHODS = (("baseline", "baseline"), ("PLNet", "plnet"))
+
+#: rows of the printed table: (section, label, key into the results, lower is better)
+TABLE_ROWS = (
+    ("depth", "AbsRel", ("depth", "abs_rel"), True),
+    ("depth", "RMSE (m)", ("depth", "rmse"), True),
+    ("depth", "δ<1.25", ("depth", "a1"), False),
+)
+STRUCTURE_ROWS = (
+    ("flatness", "plane Avg Dev (m)", "avg_dev"),
+    ("flatness", "R_plane", "ratio"),
+    ("straightness", "line Avg Dev (m)", "avg_dev"),
+    ("straightness", "R_line", "ratio"),
+)
+
+
+def table_lines(results: dict[str, dict]) -> list[tuple[str, str, list[float], bool]]:
+    """(section, metric, values per method, lower is better) for every row of the demo table."""
+    lines = [(section, label, [results[name][a][b] for name, _ in METHODS], lower)
+             for section, label, (a, b), lower in TABLE_ROWS]
+    for source in ("pseudo", "exact"):
+        for kind, label, key in STRUCTURE_ROWS:
+            values = [results[name][kind][source][key] for name, _ in METHODS]
+            lines.append((f"{kind} ({source})", label, values, True))
+    return lines
+
+
+def format_table(results: dict[str, dict]) -> str:
+    """The side-by-side Markdown table (baseline | PLNet | change)."""
+    out = ["| metric | | " + " | ".join(name for name, _ in METHODS) + " | PLNet vs baseline |", "|---|---|---|---|---|"]
+    for section, label, (base, plnet), lower in table_lines(results):
+        change = (plnet - base) / base if base and math.isfinite(base) and math.isfinite(plnet) else float("nan")
+        better = (change < 0) == lower if math.isfinite(change) and change != 0 else None
+        mark = "" if better is None else (" (better)" if better else " (worse)")
+        out.append(f"| {section} | {label} | {base:.4f} | {plnet:.4f} | {change:+.1%}{mark} |")
+    return "\n".join(out)
+
+
+def save_figures(examples: dict[str, list[dict]], folder: Path) -> list[Path]:
+    """Depth strips and deviation maps of the kept test images, baseline above PLNet per image."""
+    from plnet_plugin.evaluation.report import _labelled, depth_figure, structure_figure, write_png
+
+    depth_rows, structure_rows = [], []
+    for i in range(min(len(v) for v in examples.values())):
+        for name, _ in METHODS:
+            ex = examples[name][i]
+            depth_rows.append(_labelled(depth_figure(ex["rgb"], ex["pred"], ex["gt"], ex["valid"]), f"{name}       "))
+            structure_rows.append(_labelled(structure_figure(ex["rgb"], ex["plane_dev_exact"], ex["line_dev_exact"]),
+                                            f"{name}       "))
+    written = [write_png(folder / "demo_depth.png", np.concatenate(depth_rows, axis=0)),
+               write_png(folder / "demo_structure.png", np.concatenate(structure_rows, axis=0))]
+    points = point_cloud_figure({name: examples[name][0] for name, _ in METHODS}, folder / "demo_points.png")
+    return written + ([points] if points is not None else [])
+
+
+def run_demo(budget: AblationBudget, out: Path, progress: bool = True, examples: int = 2) -> dict:
+    """Data, both trainings, both evaluations, table and figures; returns the demo's report."""
+    tic = time.perf_counter()
+    data = prepare_data(out / "data", budget, progress)
+    seconds = {"data": time.perf_counter() - tic}
+    results, kept = {}, {}
+    K = test_dataset(data, budget)[0]["K"]
+    for name, method in METHODS:
+        start = time.perf_counter()
+        config = train_config({}, budget.seeds[0], budget, data, out / "runs" / method, progress, method=method)
+        checkpoint = train_run(config)
+        seconds[f"train_{method}"] = time.perf_counter() - start
+        start = time.perf_counter()
+        evaluation = evaluate_checkpoint(checkpoint, data, budget, progress, examples=examples,
+                                         prior_cache=out / "pseudo_labels")
+        seconds[f"eval_{method}"] = time.perf_counter() - start
+        kept[name] = [attach_rays(ex, K) for ex in evaluation.pop("examples")]
+        evaluation.pop("per_image")
+        results[name] = evaluation
+    figures = save_figures(kept, out / "figures")
+    seconds["total"] = time.perf_counter() - tic
+    report = {"budget": dataclasses.asdict(budget), "results": results, "seconds": seconds,
+              "figures": [str(p) for p in figures], "table": format_table(results)}
+    (out / "demo.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
+    (out / "demo.md").write_text(f"# plnet demo\n\n{report['table']}\n\nBudget: {report['budget']}\n")
+    return report
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    defaults = DEMO_BUDGET
+    parser.add_argument("--out", type=Path, default=Path("plnet_demo"), help="output folder (default plnet_demo)")
+    parser.add_argument("--steps", type=int, default=defaults.steps, help="training steps per method")
+    parser.add_argument("--height", type=int, default=defaults.height)
+    parser.add_argument("--width", type=int, default=defaults.width)
+    parser.add_argument("--batch-size", type=int, default=defaults.batch_size)
+    parser.add_argument("--lr", type=float, default=defaults.lr)
+    parser.add_argument("--train-scenes", type=int, default=defaults.train_scenes)
+    parser.add_argument("--train-frames", type=int, default=defaults.train_frames)
+    parser.add_argument("--test-scenes", type=int, default=defaults.test_scenes)
+    parser.add_argument("--test-frames", type=int, default=defaults.test_frames)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--device", default="auto", help="cpu, cuda or auto")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+
+
+#: the default demo budget (about 5 minutes on 2 CPU cores)
+DEMO_BUDGET = AblationBudget(steps=300, batch_size=4, lr=1e-4, seeds=(0,), train_scenes=4, train_frames=60,
+                             test_scenes=2, test_frames=10)
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        budget = dataclasses.replace(DEMO_BUDGET, steps=args.steps, height=args.height, width=args.width,
+                                     batch_size=args.batch_size, lr=args.lr, seeds=(args.seed,),
+                                     train_scenes=args.train_scenes, train_frames=args.train_frames,
+                                     test_scenes=args.test_scenes, test_frames=args.test_frames, device=args.device)
+    except ValueError as exc:
+        print(f"plnet demo: error: {exc}", file=sys.stderr)
+        return 2
+    report = run_demo(budget, args.out, args.progress)
+    print(f"\n{report['table']}\n")
+    print(f"figures: {', '.join(report['figures'])}")
+    print(f"results: {args.out / 'demo.json'} ({report['seconds']['total']:.0f} s)")
+    return 0

@@ -1,0 +1,89 @@
+"""The Table 3 ablation runner (plnet ablate): row definitions, tables, and a one-step run."""
+
+import json
+import math
+
+import pytest
+
+from plnet_plugin.baseline.config import TrainConfig
+from plnet_plugin.evaluation import ablation
+from plnet_plugin.evaluation.ablation import AblationBudget, ROWS, format_table, relative_change, train_config
+
+#: Table 3: row -> (head, smoothness, L_pc on, L_lc on)
+TABLE3 = {
+    "b": ("disparity", "disparity", False, False),
+    "d": ("disparity", "disparity", True, True),
+    "e": ("planar", "none", False, False),
+    "f": ("planar", "planar", False, False),
+    "h": ("planar", "planar", True, False),
+    "j": ("planar", "planar", False, True),
+    "l": ("planar", "planar", True, True),
+}
+
+
+def test_rows_are_table3_through_the_trainer_config(tmp_path):
+    budget = AblationBudget(steps=7, seeds=(3,))
+    plnet = TrainConfig(method="plnet").resolve()
+    assert set(ROWS) == set(TABLE3)
+    for row, (head, smoothness, pc, lc) in TABLE3.items():
+        cfg = train_config(ROWS[row], 3, budget, tmp_path, tmp_path / row, progress=False)
+        assert (cfg.head, cfg.smoothness, cfg.w_pc > 0, cfg.w_lc > 0) == (head, smoothness, pc, lc), row
+        assert cfg.photometric == "sum" and cfg.max_steps == 7 and cfg.seed == 3, row
+        assert (cfg.height, cfg.width, cfg.batch_size, cfg.lr) == (96, 128, 4, 1e-4), row
+        if pc:
+            assert cfg.w_pc == plnet.w_pc == 2.0
+        if lc:
+            assert cfg.w_lc == plnet.w_lc == 0.5
+        if smoothness == "disparity":
+            assert cfg.w_smooth == 0.001  # L_ds, Tab. 3
+        if smoothness == "planar":
+            assert cfg.w_smooth == plnet.w_smooth == 0.2
+    full = train_config(ROWS["l"], 0, budget, tmp_path, tmp_path / "l", progress=False)
+    for name in ("head", "smoothness", "w_smooth", "w_pc", "w_lc", "photometric", "modulation"):
+        assert getattr(full, name) == getattr(plnet, name), name  # row (l) is the PLNet preset
+
+
+def _row(row, seed, protocol, value):
+    return {"row": row, "seed": seed, "protocol": protocol, **{m: value for m in ablation.METRICS}}
+
+
+def test_table_means_spread_and_relative_change():
+    rows = [_row("b", 0, "exact", 0.2), _row("b", 1, "exact", 0.4), _row("l", 0, "exact", 0.15),
+            _row("l", 0, "pseudo", 9.0)]
+    table = format_table(rows, "exact").splitlines()
+    assert len(table) == 4  # header, rule, (b), (l)
+    assert "| (b) | L_pe + L_ds | 2 | 0.3000 ± 0.1000 |" in table[2]
+    assert "| (l) | L_pe + L_cos + L_pc + L_lc | 1 | 0.1500 |" in table[3]
+    change = relative_change(rows, "exact")
+    assert change["abs_rel"] == pytest.approx((0.15 - 0.3) / 0.3)
+
+
+def test_budget_rejects_bad_values():
+    with pytest.raises(ValueError, match="height"):
+        AblationBudget(height=100)
+    with pytest.raises(ValueError, match="seeds"):
+        AblationBudget(seeds=())
+    with pytest.raises(ValueError, match="rows"):
+        ablation.run_ablation(AblationBudget(), None, None, rows=("z",))
+
+
+@pytest.mark.slow
+def test_one_step_ablation_writes_the_issue_schema(tmp_path):
+    budget = AblationBudget(steps=1, height=64, width=96, batch_size=2, seeds=(0,), train_scenes=1,
+                            train_frames=13, test_scenes=1, test_frames=2, device="cpu")
+    report = ablation.run_ablation(budget, tmp_path / "results", tmp_path / "work", rows=("b", "l"),
+                                   progress=False, command="pytest")
+    saved = json.loads((tmp_path / "results" / "ablation_synthetic.json").read_text())
+    assert saved["command"] == "pytest" and saved["budget"]["steps"] == 1
+    assert {(r["row"], r["protocol"]) for r in saved["rows"]} == {(r, p) for r in "bl" for p in ("pseudo", "exact")}
+    for row in saved["rows"]:
+        assert set(ablation.METRICS) | {"row", "seed", "protocol"} <= set(row)
+        assert row["seed"] == 0
+        assert 0 < row["abs_rel"] < 10 and 0 <= row["a1"] <= 1
+    exact = {r["row"]: r for r in saved["rows"] if r["protocol"] == "exact"}
+    pseudo = {r["row"]: r for r in saved["rows"] if r["protocol"] == "pseudo"}
+    assert exact["b"]["abs_rel"] == pseudo["b"]["abs_rel"]  # the protocols differ only in instances
+    assert math.isfinite(exact["l"]["plane_ratio"])
+    markdown = (tmp_path / "results" / "ablation_synthetic.md").read_text()
+    assert "## exact instances" in markdown and "| (l) |" in markdown
+    assert report["rows"] == saved["rows"]

@@ -1,0 +1,48 @@
+"""`plnet demo` with a tiny budget: the whole pipeline runs, writes its table, JSON and figures."""
+
+import json
+import math
+
+import pytest
+
+from plnet_plugin import cli
+from plnet_plugin.evaluation import demo
+
+TINY = ["--steps", "1", "--height", "64", "--width", "96", "--batch-size", "2", "--train-scenes", "1",
+        "--train-frames", "13", "--test-scenes", "1", "--test-frames", "2", "--device", "cpu", "--no-progress"]
+
+
+def _results(abs_rel_base, abs_rel_plnet):
+    structure = {"avg_dev": 0.1, "ratio": 0.02}
+    return {name: {"depth": {"abs_rel": value, "rmse": 1.0, "a1": 0.5},
+                   "flatness": {"pseudo": structure, "exact": structure},
+                   "straightness": {"pseudo": structure, "exact": structure}}
+            for name, value in (("baseline", abs_rel_base), ("PLNet", abs_rel_plnet))}
+
+
+def test_table_marks_the_direction_of_each_change():
+    table = demo.format_table(_results(0.20, 0.15))
+    assert "| depth | AbsRel | 0.2000 | 0.1500 | -25.0% (better) |" in table
+    assert "| depth | δ<1.25 | 0.5000 | 0.5000 | +0.0% |" in table
+    assert "(worse)" in demo.format_table(_results(0.20, 0.30))
+    assert len(table.splitlines()) == 2 + 3 + 8  # header, rule, depth rows, 2 sources x 4 structure rows
+
+
+@pytest.mark.slow
+def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert cli.main(["demo", "--out", str(out), *TINY]) == 0
+    printed = capsys.readouterr().out
+    assert "| depth | AbsRel |" in printed and "flatness (exact)" in printed
+    report = json.loads((out / "demo.json").read_text())
+    assert set(report["results"]) == {"baseline", "PLNet"}
+    for name, result in report["results"].items():
+        assert result["num_images"] == 2, name
+        assert math.isfinite(result["depth"]["abs_rel"]), name
+        assert set(result["flatness"]) == {"pseudo", "exact"}, name
+    for figure in report["figures"]:
+        assert (out / "figures").samefile(type(out)(figure).parent) and type(out)(figure).stat().st_size > 1000
+    checkpoint = out / "runs" / "plnet" / "checkpoints" / "last.pt"
+    before = checkpoint.stat().st_mtime_ns
+    assert cli.main(["demo", "--out", str(out), *TINY]) == 0
+    assert checkpoint.stat().st_mtime_ns == before  # same config: the finished run is reused, not retrained
