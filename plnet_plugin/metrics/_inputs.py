@@ -67,7 +67,7 @@ def masked_median(values: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """
     medians = torch.full((values.shape[0],), float("nan"), dtype=values.dtype, device=values.device)
     for row in range(values.shape[0]):
-        selected = values[row][valid[row]]
+        selected = values[row].masked_select(valid[row])
         count = selected.numel()
         if count == 0:
             continue
