@@ -31,8 +31,10 @@ from typing import Callable
 import numpy as np
 import torch
 
-#: side of the noise lattice; a power of two, so wrapping is a bit mask
-NOISE_SIZE = 256
+#: side of the noise lattice; a power of two, so wrapping is a bit mask (small enough to stay in cache)
+NOISE_SIZE = 128
+#: rows of the per-cell hash table (a power of two)
+CELL_TABLE = 4096
 
 
 @dataclass(frozen=True)
@@ -55,8 +57,6 @@ class Material:
     def row(self) -> list[float]:
         return [*self.base, *astuple(self)[1:]]
 
-
-NUM_PARAMS = 14
 
 
 def _colour(rng: np.random.Generator, hue: tuple[float, float, float], spread: float, level: tuple[float, float]):
@@ -159,19 +159,20 @@ PRESETS: dict[str, Callable[[np.random.Generator], Material]] = {
 
 
 def material_table(materials: list[Material], device: torch.device | str = "cpu") -> torch.Tensor:
-    """Stack materials into an (M, 14) float32 table, one row per material."""
+    """Stack materials into a (14, M) float32 table, one column per material (parameter rows gather
+    into contiguous (14, N) rows)."""
     if not materials:
         raise ValueError("materials must contain at least one Material")
-    return torch.tensor([m.row() for m in materials], dtype=torch.float32, device=device)
+    return torch.tensor([m.row() for m in materials], dtype=torch.float32, device=device).T.contiguous()
 
 
 @dataclass(frozen=True)
 class NoiseTables:
-    """Random lattices behind value noise and cell hashes (both (256 * 256, 4) float32 in [-1, 1]).
+    """Random lattices behind value noise and cell hashes (float32 in [-1, 1]).
 
-    ``corners[j * 256 + i]`` holds the lattice values at (i, j), (i+1, j), (i, j+1), (i+1, j+1), so a
-    value-noise lookup is one row gather; ``cells`` holds four independent hash values per row
-    (luminance jitter and an RGB tint).
+    ``corners`` (128 * 128, 4): row ``j * 128 + i`` holds the lattice values at (i, j), (i+1, j),
+    (i, j+1), (i+1, j+1), so a value-noise lookup is one row gather; ``cells`` (4096, 4) holds four
+    independent hash values per row (luminance jitter and an RGB tint).
     """
 
     corners: torch.Tensor
@@ -183,12 +184,12 @@ def noise_table(rng: np.random.Generator, device: torch.device | str = "cpu") ->
     lattice = rng.uniform(-1.0, 1.0, size=(NOISE_SIZE, NOISE_SIZE)).astype(np.float32)
     shifted = [np.roll(lattice, (-dj, -di), axis=(0, 1)) for dj, di in ((0, 0), (0, 1), (1, 0), (1, 1))]
     corners = np.stack(shifted, -1).reshape(-1, 4)
-    cells = rng.uniform(-1.0, 1.0, size=(NOISE_SIZE * NOISE_SIZE, 4)).astype(np.float32)
+    cells = rng.uniform(-1.0, 1.0, size=(CELL_TABLE, 4)).astype(np.float32)
     return NoiseTables(torch.from_numpy(corners).to(device), torch.from_numpy(cells).to(device))
 
 
 def value_noise(s: torch.Tensor, t: torch.Tensor, tables: NoiseTables) -> torch.Tensor:
-    """Smooth value noise in [-1, 1] at lattice coordinates ``(s, t)`` (N,), period 256."""
+    """Smooth value noise in [-1, 1] at lattice coordinates ``(s, t)`` (N,), period 128."""
     s0, t0 = torch.floor(s), torch.floor(t)
     fs, ft = s - s0, t - t0
     fs = fs * fs * (3 - 2 * fs)
@@ -209,7 +210,7 @@ def albedo(
     Args:
         st: (N, 2) float surface coordinates in metres.
         material: (N,) int64 row of ``table`` for each point.
-        table: (M, 14) material table from :func:`material_table`.
+        table: (14, M) material table from :func:`material_table`.
         noise: :class:`NoiseTables` from :func:`noise_table`.
         salt: (N,) int64 per-surface salt, so equal cell indices on different surfaces differ.
 
@@ -218,18 +219,17 @@ def albedo(
     """
     if st.ndim != 2 or st.shape[1] != 2:
         raise ValueError(f"st must have shape (N, 2), got {tuple(st.shape)}")
-    p = table.index_select(0, material)
-    base = p[:, 0:3]
-    cell_s, cell_t, stagger, gap, gap_shade = p[:, 3], p[:, 4], p[:, 5], p[:, 6], p[:, 7]
-    cell_jitter, cell_tint, noise_amp, freq_s, freq_t, fine_amp = p[:, 8], p[:, 9], p[:, 10], p[:, 11], p[:, 12], p[:, 13]
+    p = table.index_select(1, material)
+    base = p[0:3].T
+    cell_s, cell_t, stagger, gap, gap_shade, cell_jitter, cell_tint, noise_amp, freq_s, freq_t, fine_amp = p[3:]
     s, t = st[:, 0], st[:, 1]
-    row = torch.floor(t / cell_t)
-    shift = stagger * torch.remainder(row, 2)
-    col_f = s / cell_s + shift
+    row_f = t / cell_t
+    row = torch.floor(row_f)
+    col_f = s / cell_s + stagger * torch.remainder(row, 2)
     col = torch.floor(col_f)
     border = torch.minimum(col_f - col, col + 1 - col_f) * cell_s
-    border = torch.minimum(border, torch.minimum(t / cell_t - row, row + 1 - t / cell_t) * cell_t)
-    cell = (col.long() * 92821 + row.long() * 68917 + salt * 7919) & (NOISE_SIZE * NOISE_SIZE - 1)
+    border = torch.minimum(border, torch.minimum(row_f - row, row + 1 - row_f) * cell_t)
+    cell = (col.long() * 92821 + row.long() * 68917 + salt * 7919) & (CELL_TABLE - 1)
     h = noise.cells.index_select(0, cell)
     colour = base * (1 + cell_jitter[:, None] * h[:, 0:1] + cell_tint[:, None] * h[:, 1:4])
     grain = 1 + noise_amp * value_noise(s * freq_s, t * freq_t, noise)

@@ -6,6 +6,11 @@ on demand, with no disk access.  One ray per pixel through the integer pixel pos
 length).  Shading is Lambertian (static point lights with inverse-square fall-off plus ambient, no
 shadows, no specular), so a surface point has the same colour in every view.
 
+Rays are cast against the room (all pixels at once) and against every box, cylinder and sphere
+on the (object, pixel) pairs inside the object's conservative screen rectangle, then reduced to
+the nearest hit per pixel (scatter-min); the cost follows the objects' image area, not
+objects x pixels.
+
 >>> scene = SyntheticScene(seed=0, height=24, width=32, num_frames=10)
 >>> f = scene.render(3)
 >>> f["rgb"].shape, f["depth"].dtype, f["planes"].shape, f["K"].shape, f["pose"].shape
@@ -20,12 +25,30 @@ import numpy as np
 import torch
 
 from .materials import albedo, noise_table
-from .primitives import intersect_boxes, intersect_cylinders, intersect_room_interior, intersect_spheres
-from .scene import SceneConfig, SceneLayout, sample_layout, surface_tables, world_segments
+from .primitives import (
+    box_entry,
+    cylinder_entry,
+    intersect_room_interior,
+    nearest_per_pixel,
+    rectangle_pairs,
+    screen_rectangles,
+    sphere_entry,
+)
+from .scene import (
+    SceneConfig,
+    SceneLayout,
+    decoration_hulls,
+    object_hulls,
+    sample_layout,
+    surface_tables,
+    world_segments,
+)
 
 #: NYU Depth V2 Kinect colour intrinsics at 640 x 480 (fx, fy, cx, cy)
 NYU_INTRINSICS = (518.8579, 519.4696, 325.5824, 253.7362)
 
+#: rows rendered at once: bands of ~16k pixels keep temporaries in cache (and off fresh pages) on CPU
+BAND_ROWS = 48
 #: display gamma applied to the linear radiance (through a 4096-entry table)
 GAMMA = 2.2
 
@@ -35,6 +58,12 @@ def nyu_intrinsics(height: int, width: int) -> torch.Tensor:
     fx, fy, cx, cy = NYU_INTRINSICS
     sx, sy = width / 640.0, height / 480.0
     return torch.tensor([[fx * sx, 0.0, cx * sx], [0.0, fy * sy, cy * sy], [0.0, 0.0, 1.0]], dtype=torch.float64)
+
+
+def _clip_rows(rects: torch.Tensor, row0: int, rows: int) -> torch.Tensor:
+    """Pixel rectangles (P, 4) clipped to the band of ``rows`` rows from ``row0``, in band coordinates."""
+    return torch.stack([rects[:, 0], rects[:, 1], rects[:, 2].clamp_min(row0) - row0,
+                        rects[:, 3].clamp_max(row0 + rows - 1) - row0], 1)
 
 
 def _dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -53,8 +82,6 @@ class SyntheticScene:
         noise_std: standard deviation of additive Gaussian sensor noise on the [0, 1] colour
             (default 0: exact brightness constancy); the noise is seeded by (seed, frame).
         device: torch device the renderer runs on.
-        chunk: rays traced at once (pixel blocks keep the (primitives x rays) tables in cache on
-            CPU); ``None`` traces the whole image at once (best on a GPU).
 
     ``render(i)`` returns a dict: ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres,
     ``planes`` (H, W) int64 plane ids (0 = curved), ``K`` (3, 3) float64, ``pose`` (4, 4)
@@ -72,17 +99,14 @@ class SyntheticScene:
         config: SceneConfig | None = None,
         noise_std: float = 0.0,
         device: torch.device | str = "cpu",
-        chunk: int | None = 16384,
     ):
         for name, value in (("height", height), ("width", width), ("num_frames", num_frames)):
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive int, got {value!r}")
         if noise_std < 0:
             raise ValueError(f"noise_std must be >= 0, got {noise_std}")
-        if chunk is not None and chunk < 1:
-            raise ValueError(f"chunk must be None or a positive int, got {chunk}")
         self.seed, self.height, self.width, self.num_frames = int(seed), height, width, num_frames
-        self.noise_std, self.device, self.chunk = float(noise_std), torch.device(device), chunk
+        self.noise_std, self.device = float(noise_std), torch.device(device)
         rng = np.random.default_rng([int(seed), 0x5CE7E])
         self.layout: SceneLayout = sample_layout(rng, config or SceneConfig())
         self.surfaces = surface_tables(self.layout, self.device)
@@ -96,10 +120,17 @@ class SyntheticScene:
         L, dev = self.layout, self.device
         f32 = dict(dtype=torch.float32, device=dev)
         self._room = torch.tensor(L.room, **f32)
-        self._box = (torch.tensor(L.box_center, **f32), torch.tensor(L.box_half, **f32), torch.tensor(L.box_yaw, **f32))
-        self._cyl = (torch.tensor(L.cyl_base, **f32).reshape(-1, 3), torch.tensor(L.cyl_radius, **f32),
-                     torch.tensor(L.cyl_height, **f32))
-        self._sph = (torch.tensor(L.sph_center, **f32).reshape(-1, 3), torch.tensor(L.sph_radius, **f32))
+        yaw = torch.tensor(L.box_yaw, **f32)
+        self._box_packed = torch.cat([torch.tensor(L.box_center, **f32).reshape(-1, 3),
+                                      torch.tensor(L.box_half, **f32).reshape(-1, 3),
+                                      torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]], 1)
+        self._cyl_packed = torch.tensor(np.concatenate([L.cyl_base.reshape(-1, 3), L.cyl_radius.reshape(-1, 1),
+                                                        L.cyl_height.reshape(-1, 1)], 1), **f32)
+        self._sph_packed = torch.tensor(np.concatenate([L.sph_center.reshape(-1, 3), L.sph_radius.reshape(-1, 1)], 1),
+                                        **f32)
+        objects = object_hulls(L)
+        self._n_objects = len(objects)
+        self._hulls = torch.tensor(np.concatenate([objects, decoration_hulls(L)]), **f32)
         self._deco_host = torch.tensor(L.deco_host, dtype=torch.long, device=dev)
         self._deco_rect = torch.tensor(L.deco_rect, **f32).reshape(-1, 4)
         self._deco_material = torch.tensor(L.deco_material, dtype=torch.long, device=dev)
@@ -112,53 +143,56 @@ class SyntheticScene:
                               torch.arange(self.width, dtype=torch.float64), indexing="ij")
         rays = torch.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], torch.ones_like(u)], -1)
         self._rays = rays.reshape(-1, 3).to(**f32)
-        center, half, yaw = self._box
-        self._box_packed = torch.cat([center, half, torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]], 1)
         self._gamma = torch.linspace(0, 1, 4096, **f32) ** (1 / GAMMA)
 
     def __len__(self) -> int:
         return self.num_frames
 
-    def _bounding_spheres(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """World centres (P, 3) and radii (P,) of all boxes, then cylinders, then spheres."""
-        (bc, bh, _), (cb, cr, ch), (sc, sr) = self._box, self._cyl, self._sph
-        centres = torch.cat([bc, cb + torch.stack([0 * ch, 0 * ch, ch / 2], 1), sc])
-        radii = torch.cat([bh.norm(dim=1), (cr**2 + (ch / 2) ** 2).sqrt(), sr])
-        return centres, radii
-
-    def _band_planes(self, row0: int, row1: int) -> torch.Tensor:
-        """(5, 3) inward camera-frame normals of the frustum through pixel rows row0..row1 (incl.)."""
-        fx, fy, cx, cy = (float(self.K[0, 0]), float(self.K[1, 1]), float(self.K[0, 2]), float(self.K[1, 2]))
-        planes = torch.tensor([[0.0, 0.0, 1.0], [fx, 0.0, cx + 1.0], [-fx, 0.0, self.width - cx],
-                               [0.0, fy, cy - row0 + 1.0], [0.0, -fy, row1 + 1.0 - cy]], dtype=torch.float32)
-        return (planes / planes.norm(dim=1, keepdim=True)).to(self.device)
-
-    def _trace(
-        self, origin: torch.Tensor, dirs: torch.Tensor, keep: torch.Tensor
+    def _cast(
+        self, origin: torch.Tensor, dirs: torch.Tensor, rects: torch.Tensor, row0: int
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Shade rays against the primitives flagged in ``keep`` (bool over boxes, cylinders, spheres).
+        """Nearest hit of the rays of the pixel rows starting at ``row0`` (``dirs`` (N, 3), whole rows).
 
-        Returns colour (N, 3) linear in [0, 1], depth (N,) and surface index (N,).
+        Boxes, cylinders and spheres are only tested on the (object, pixel) pairs inside each
+        object's conservative screen rectangle ``rects`` (P, 4), so the work follows the objects'
+        image area. Returns depth ``t`` (N,), surface index (N,) (-1 for "a box") and box index (N,).
         """
-        S = self.surfaces
-        n_box, n_cyl = len(self._box[0]), len(self._cyl[0])
-        box_keep = torch.nonzero(keep[:n_box])[:, 0]
-        cyl_keep = torch.nonzero(keep[n_box : n_box + n_cyl])[:, 0]
-        sph_keep = torch.nonzero(keep[n_box + n_cyl :])[:, 0]
+        S, n = self.surfaces, len(dirs)
         t, surface = intersect_room_interior(origin, dirs, self._room)
-        t_box, box_index = intersect_boxes(origin, dirs, *(p[box_keep] for p in self._box))
-        t_cyl, cyl_index = intersect_cylinders(origin, dirs, *(p[cyl_keep] for p in self._cyl))
-        t_sph, sph_index = intersect_spheres(origin, dirs, *(p[sph_keep] for p in self._sph))
-        box_index = box_keep[box_index.clamp_max(max(len(box_keep) - 1, 0))] if len(box_keep) else box_index
-        cap = cyl_index >= len(cyl_keep)
-        if len(cyl_keep):
-            cyl_index = cyl_keep[cyl_index % len(cyl_keep)]
-        cyl_surface = torch.where(cap, S.first_cap, S.first_cyl) + cyl_index
-        sph_surface = S.first_sph + (sph_keep[sph_index] if len(sph_keep) else sph_index)
-        for t_k, surface_k in ((t_box, -1), (t_cyl, cyl_surface), (t_sph, sph_surface)):
+        obj, pixel = rectangle_pairs(_clip_rows(rects, row0, n // self.width), self.width)
+        d = dirs.index_select(0, pixel)
+        n_box, n_cyl = len(self._box_packed), len(self._cyl_packed)
+        kinds = (obj < n_box, (obj >= n_box) & (obj < n_box + n_cyl), obj >= n_box + n_cyl)
+        box_index = torch.zeros(n, dtype=torch.long, device=dirs.device)
+        for kind, selected in enumerate(kinds):
+            o, pix, dk = obj[selected], pixel[selected], d[selected]
+            if kind == 0:
+                p = self._box_packed.index_select(0, o)
+                t_k, index = nearest_per_pixel(box_entry(origin - p[:, 0:3], dk, p[:, 3:6], p[:, 6], p[:, 7]), o, pix, n)
+                box_index, surface_k = index, torch.full_like(index, -1)
+            elif kind == 1:
+                c = o - n_box
+                p = self._cyl_packed.index_select(0, c)
+                side, cap = cylinder_entry(origin - p[:, 0:3], dk, p[:, 3], p[:, 4])
+                on_cap = cap < side
+                t_k, index = nearest_per_pixel(torch.minimum(side, cap), torch.where(on_cap, n_cyl + c, c), pix, n)
+                surface_k = S.first_cyl + index  # caps follow the sides in the surface table
+            else:
+                c = o - n_box - n_cyl
+                p = self._sph_packed.index_select(0, c)
+                t_k, index = nearest_per_pixel(sphere_entry(origin - p[:, 0:3], dk, p[:, 3]), c, pix, n)
+                surface_k = S.first_sph + index
             closer = t_k < t
             surface = torch.where(closer, surface_k, surface)
             t = torch.where(closer, t_k, t)
+        return t, surface, box_index
+
+    def _shade(
+        self, dirs: torch.Tensor, origin: torch.Tensor, t: torch.Tensor, surface: torch.Tensor, box_index: torch.Tensor,
+        deco_rects: torch.Tensor, row0: int,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Linear colour (N, 3) in [0, 1] and the final surface index (N,) of the band's hits."""
+        S = self.surfaces
         points = origin + t[:, None] * dirs
         surface = self._box_faces(points, box_index, surface)
         frame = S.frame.index_select(0, surface)
@@ -176,16 +210,22 @@ class SyntheticScene:
         material = S.material.index_select(0, surface)
         salt = surface
         if len(self._deco_host):
-            r = self._deco_rect
-            inside = ((surface[None] == self._deco_host[:, None]) & (st[None, :, 0] >= r[:, 0:1])
-                      & (st[None, :, 0] <= r[:, 1:2]) & (st[None, :, 1] >= r[:, 2:3]) & (st[None, :, 1] <= r[:, 3:4]))
-            on_deco = inside.any(0)
-            deco = (inside * torch.arange(len(r), device=r.device)[:, None]).sum(0)
+            # decorations: test only the (decoration, pixel) pairs inside their screen rectangles
+            deco, pixel = rectangle_pairs(_clip_rows(deco_rects, row0, len(dirs) // self.width), self.width)
+            r = self._deco_rect.index_select(0, deco)
+            st_p = st.index_select(0, pixel)
+            inside = ((surface.index_select(0, pixel) == self._deco_host.index_select(0, deco))
+                      & (st_p[:, 0] >= r[:, 0]) & (st_p[:, 0] <= r[:, 1]) & (st_p[:, 1] >= r[:, 2]) & (st_p[:, 1] <= r[:, 3]))
+            # decorations do not overlap, so at most one matches; 0 = none, else decoration + 1
+            which = torch.zeros(len(dirs), dtype=torch.long, device=dirs.device).scatter_reduce(
+                0, pixel[inside], deco[inside] + 1, "amax")
+            on_deco = which > 0
+            deco = (which - 1).clamp_min(0)
             material = torch.where(on_deco, self._deco_material.index_select(0, deco), material)
             salt = torch.where(on_deco, 10_000 + deco, salt)
             st = torch.where(on_deco[:, None], st - self._deco_corner.index_select(0, deco), st)
         colour = albedo(st, material, S.materials, self.noise, salt) * self._irradiance(points, normal)
-        return colour, t, surface
+        return colour, surface
 
     def _box_faces(self, points: torch.Tensor, box_index: torch.Tensor, surface: torch.Tensor) -> torch.Tensor:
         """Replace the box marker -1 in ``surface`` by the index of the face that was hit."""
@@ -223,15 +263,14 @@ class SyntheticScene:
         origin = pose[:3, 3].to(self._rays)
         dirs = self._rays[:, 0:1] * R[:, 0] + self._rays[:, 1:2] * R[:, 1] + R[:, 2]
         H, W = self.height, self.width
-        centres, radii = self._bounding_spheres()
-        centres_cam = (centres - origin) @ R
-        rows = H if self.chunk is None else max(1, self.chunk // W)
+        rects = screen_rectangles((self._hulls - origin) @ R, self.K.to(dirs), H, W)
+        rects, deco_rects = rects[: self._n_objects], rects[self._n_objects :]
         parts = []
-        for row0 in range(0, H, rows):
-            row1 = min(H, row0 + rows) - 1
-            keep = (centres_cam @ self._band_planes(row0, row1).T > -radii[:, None]).all(1)
-            parts.append(self._trace(origin, dirs[row0 * W : (row1 + 1) * W], keep))
-        colour, depth, surface = (torch.cat(p) for p in zip(*parts))
+        for row0 in range(0, H, BAND_ROWS):
+            band = dirs[row0 * W : min(H, row0 + BAND_ROWS) * W]
+            t, surface, box_index = self._cast(origin, band, rects, row0)
+            parts.append((t, *self._shade(band, origin, t, surface, box_index, deco_rects, row0)))
+        depth, colour, surface = (torch.cat(p) for p in zip(*parts))
         levels = len(self._gamma) - 1
         colour = self._gamma.take((colour.clamp(0, 1) * levels + 0.5).long())
         if self.noise_std > 0:

@@ -401,20 +401,39 @@ def surface_tables(layout: SceneLayout, device: torch.device | str = "cpu") -> S
     )
 
 
+_CUBE = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+
+
+def object_hulls(layout: SceneLayout) -> np.ndarray:
+    """(B + C + S, 8, 3) world corners of a box around every box, cylinder and sphere (that order)."""
+    axes = _box_axes(layout.box_yaw)
+    boxes = layout.box_center[:, None] + np.einsum("kc,bc,bcd->bkd", _CUBE, layout.box_half, axes)
+    r, h = layout.cyl_radius.reshape(-1, 1), layout.cyl_height.reshape(-1, 1)
+    cyl_half = np.concatenate([r, r, h / 2], 1)
+    cyl_center = layout.cyl_base.reshape(-1, 3) + np.concatenate([0 * r, 0 * r, h / 2], 1)
+    cylinders = cyl_center[:, None] + _CUBE * cyl_half[:, None]
+    spheres = layout.sph_center.reshape(-1, 3)[:, None] + _CUBE * layout.sph_radius.reshape(-1, 1, 1)
+    return np.concatenate([boxes.reshape(-1, 8, 3), cylinders.reshape(-1, 8, 3), spheres.reshape(-1, 8, 3)], 0)
+
+
+def decoration_hulls(layout: SceneLayout) -> np.ndarray:
+    """(D, 8, 3) world corners of every decoration rectangle, each corner twice (a flat hull in the
+    corner order of :func:`object_hulls`: index 4 * is + 2 * it + k)."""
+    out = np.zeros((len(layout.deco_host), 8, 3))
+    for d, (host, rect) in enumerate(zip(layout.deco_host, layout.deco_rect)):
+        origin, ax_s, ax_t, _ = room_face_frame(layout.room, int(host))
+        s = np.where(_CUBE[:, 0] > 0, rect[1], rect[0])
+        t = np.where(_CUBE[:, 1] > 0, rect[3], rect[2])
+        out[d] = origin + s[:, None] * ax_s + t[:, None] * ax_t
+    return out
+
+
 def world_segments(layout: SceneLayout) -> np.ndarray:
     """(L, 2, 3) float64 straight 3-D edges: room junctions, box edges, decoration borders."""
-    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
-    pairs = [(i, j) for i in range(8) for j in range(i + 1, 8) if np.abs(signs[i] - signs[j]).sum() == 2]
-    pairs = np.array(pairs)
-    room_corners = (signs + 1) / 2 * layout.room
-    segs = [room_corners[pairs]]
-    if len(layout.box_center):
-        axes = _box_axes(layout.box_yaw)
-        corners = layout.box_center[:, None] + np.einsum("kc,bc,bcd->bkd", signs, layout.box_half, axes)
-        segs.append(corners[:, pairs].reshape(-1, 2, 3))
-    for host, rect in zip(layout.deco_host, layout.deco_rect):
-        origin, ax_s, ax_t, _ = room_face_frame(layout.room, int(host))
-        st = np.array([[rect[0], rect[2]], [rect[1], rect[2]], [rect[1], rect[3]], [rect[0], rect[3]]])
-        pts = origin + st[:, :1] * ax_s + st[:, 1:] * ax_t
-        segs.append(np.stack([pts, np.roll(pts, -1, axis=0)], 1))
+    pairs = np.array([(i, j) for i in range(8) for j in range(i + 1, 8) if np.abs(_CUBE[i] - _CUBE[j]).sum() == 2])
+    room_corners = (_CUBE + 1) / 2 * layout.room
+    box_corners = object_hulls(layout)[: len(layout.box_center)]
+    segs = [room_corners[pairs], box_corners[:, pairs].reshape(-1, 2, 3)]
+    corners = decoration_hulls(layout)[:, [0, 4, 6, 2]]  # (s0,t0) (s1,t0) (s1,t1) (s0,t1)
+    segs.append(np.stack([corners, np.roll(corners, -1, axis=1)], 2).reshape(-1, 2, 3))
     return np.concatenate(segs, 0)
