@@ -191,3 +191,15 @@ def test_init_starts_a_five_frame_run_from_three_frame_weights_with_a_fresh_opti
     five.train_step(batch)
     with pytest.raises(CheckpointError, match="head"):
         Trainer(tiny_config(tmp_path / "x", video, method="plnet", init=str(three.ckpt_dir / "last.pt")))
+
+
+def test_worker_processes_do_not_change_the_run(tmp_path, video):
+    """Augmentation is seeded per (seed, epoch, index) and prepare runs in the workers: same batches."""
+    runs = []
+    for workers in (0, 2):
+        trainer = Trainer(tiny_config(tmp_path / f"w{workers}", video, max_steps=2, num_workers=workers, method="plnet",
+                                      num_plane_sets=16, num_line_sets=8))
+        trainer.train()
+        runs.append(weights(trainer.model))
+    for key, value in runs[0].items():
+        assert torch.equal(value, runs[1][key]), key

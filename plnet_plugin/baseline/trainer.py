@@ -319,7 +319,13 @@ class Trainer:
 
     # ------------------------------------------------------------------ one step
     def to_device(self, batch: dict[str, Any]) -> dict[str, Any]:
-        return {k: v.to(self.device, non_blocking=True) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+        """Tensors to the training device, contiguous: a batch collated in the main process keeps the
+        reader's memory layout (channels-last frames), one from a worker is contiguous, and the
+        convolutions round differently on the two; this keeps runs identical for any num_workers."""
+        return {
+            k: v.to(self.device, non_blocking=True).contiguous() if isinstance(v, torch.Tensor) else v
+            for k, v in batch.items()
+        }
 
     def compute_losses(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, torch.Tensor], dict[int, dict]]:
         """Forward pass and loss terms of one device batch.
