@@ -71,3 +71,18 @@ def test_bad_parameters_are_rejected():
         pp.PriorMaskSampler(not_a_parameter=1)
     with pytest.raises(ValueError, match="num_plane_sets"):
         pp.PriorMaskSampler(num_plane_sets=0)
+
+
+def test_cached_labels_follow_the_readers_crop(tmp_path):
+    # a 640x480 cache, an image that is its 16-px-border crop resized to 288x384 (NYU)
+    image_path = tmp_path / "nyu" / "scene" / "00010.jpg"
+    seg, lin = prior_cache_paths(image_path)
+    cached = np.zeros((480, 640), np.int32)
+    cached[:, 16 + 100 :] = 7  # from column 100 of the cropped area: 100 * 384 / 608 = 63.2
+    write_label_png(seg, cached)
+    write_label_png(lin, np.zeros((480, 640), np.int32))
+    image = np.zeros((288, 384, 3), np.uint8)
+    plane, _ = pp.PriorMaskSampler().labels(image, image_path, crop_box=(16, 16, 448, 608))
+    assert np.all(plane[:, :63] == 0) and np.all(plane[:, 64:] == 7)
+    uncropped, _ = pp.PriorMaskSampler().labels(image, image_path)
+    assert not np.array_equal(uncropped, plane)

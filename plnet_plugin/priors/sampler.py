@@ -27,11 +27,19 @@ def image_to_uint8(image: torch.Tensor) -> np.ndarray:
     return (image.detach().clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).cpu().numpy()
 
 
-def resize_labels(labels: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Nearest-neighbour resize of an (H, W) integer label map to (height, width)."""
+def resize_labels(labels: np.ndarray, height: int, width: int, crop_box=None) -> np.ndarray:
+    """Crop an (H, W) integer label map to ``crop_box`` and resize it to (height, width).
+
+    ``crop_box`` is (top, left, crop_height, crop_width) in the map's pixels (the readers'
+    ``sample["crop_box"]``, e.g. NYU's 16-px border), or None. Resizing is exact nearest neighbour,
+    as the readers resize label maps.
+    """
+    if crop_box is not None:
+        top, left, crop_height, crop_width = (int(v) for v in crop_box)
+        labels = labels[top : top + crop_height, left : left + crop_width]
     if labels.shape == (height, width):
         return labels
-    return cv2.resize(labels.astype(np.int32), (width, height), interpolation=cv2.INTER_NEAREST).astype(np.int32)
+    return cv2.resize(labels.astype(np.int32), (width, height), interpolation=cv2.INTER_NEAREST_EXACT).astype(np.int32)
 
 
 class PriorMaskSampler:
@@ -47,7 +55,8 @@ class PriorMaskSampler:
     - ``sampler.labels(rgb_uint8, image_path)`` for one image (numpy in, numpy out);
     - ``sampler(sample)`` as a dataset's ``prepare`` callable: adds ``plane_labels`` and
       ``line_labels`` (int64 (H, W) tensors) to the sample dict, from ``sample["image_path"]``'s
-      cache or from ``sample["color"][0]``; picklable, so it runs in DataLoader workers;
+      cache (cropped to ``sample["crop_box"]`` when present) or from ``sample["color"][0]``;
+      picklable, so it runs in DataLoader workers;
     - ``sampler.keysets(plane_labels, line_labels, generator)`` on a batch, on the labels' device:
       ``{"plane": (idx, valid), "line": (idx, valid)}`` for the ``keysets=`` argument of
       :class:`~plnet_plugin.losses.plane.PlaneConsistency` and
@@ -91,13 +100,18 @@ class PriorMaskSampler:
             raise ValueError(f"prior_params: {error}") from None
         self.prior_params = dict(prior_params)
 
-    def labels(self, rgb_uint8: np.ndarray, image_path=None) -> tuple[np.ndarray, np.ndarray]:
-        """Plane and line labels (H, W) int32 of one (H, W, 3) uint8 image, at its resolution."""
+    def labels(self, rgb_uint8: np.ndarray, image_path=None, crop_box=None) -> tuple[np.ndarray, np.ndarray]:
+        """Plane and line labels (H, W) int32 of one (H, W, 3) uint8 image, at its resolution.
+
+        Cached maps belong to the stored image file; when ``rgb_uint8`` is a crop of it (e.g. NYU's
+        16-px border), ``crop_box`` = (top, left, height, width) in the file's pixels crops them
+        the same way before they are resized to the image.
+        """
         height, width = np.shape(rgb_uint8)[:2]
         if image_path is not None and self.cache:
             cached = read_cached_priors(*prior_cache_paths(image_path))
             if cached is not None:
-                return tuple(resize_labels(labels, height, width) for labels in cached)
+                return tuple(resize_labels(labels, height, width, crop_box) for labels in cached)
         plane, line = compute_priors(rgb_uint8, **self.prior_params)
         if image_path is not None and self.write_cache:
             seg_path, line_path = prior_cache_paths(image_path)
@@ -110,7 +124,7 @@ class PriorMaskSampler:
         if "color" not in sample:
             raise ValueError("sample must hold 'color' (F, 3, H, W) or (3, H, W) to extract priors from")
         target = sample["color"][0] if sample["color"].ndim == 4 else sample["color"]
-        plane, line = self.labels(image_to_uint8(target), sample.get("image_path"))
+        plane, line = self.labels(image_to_uint8(target), sample.get("image_path"), sample.get("crop_box"))
         sample["plane_labels"] = torch.from_numpy(plane.astype(np.int64))
         sample["line_labels"] = torch.from_numpy(line.astype(np.int64))
         return sample
