@@ -111,15 +111,6 @@ def test_bad_parameters_raise(kwargs, name):
         pp.extract_superpixels(np.zeros((20, 20, 3), np.uint8), **kwargs)
 
 
-@pytest.mark.parametrize("sigma", [0.0, 0.5, 1.3])
-def test_presmoothing_equals_opencv_own_smoothing(sigma):
-    # extract_superpixels blurs the image itself and runs the segmenter with sigma = 0 (faster)
-    for seed in range(3):
-        rgb, _, _ = room_image(seed, height=150, width=201, noise=6.0)
-        own = cv2.ximgproc.segmentation.createGraphSegmentation(sigma, 125.0, 50).processImage(rgb)
-        np.testing.assert_array_equal(pp.extract_superpixels(rgb, sigma=sigma), relabel_by_area(own, 1000 * 150 * 201 / (384 * 288)))
-
-
 def test_pixels_follow_image_not_channel_order():
     rgb, _ = quadrants(seed=3)
     np.testing.assert_array_equal(pp.extract_superpixels(rgb), pp.extract_superpixels(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)))

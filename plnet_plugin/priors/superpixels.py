@@ -105,13 +105,7 @@ def extract_superpixels(
         raise ValueError(f"min_area must be >= 0, got {min_area}")
     if not reference_area > 0:
         raise ValueError(f"reference_area must be > 0, got {reference_area}")
-    # OpenCV's segmenter smooths with exactly this Gaussian (float32, kernel size from sigma), but
-    # its own smoothing costs ~7 ms per 288x384 image against ~0.3 ms here; the labels are
-    # identical (tests compare both paths), so smooth first and segment with sigma = 0.
-    smoothed = rgb.astype(np.float32)
-    if sigma > 0:
-        smoothed = cv2.GaussianBlur(smoothed, (0, 0), float(sigma))
-    segmenter = cv2.ximgproc.segmentation.createGraphSegmentation(0.0, float(k), int(min_size))
-    segments = segmenter.processImage(smoothed)
+    segmenter = cv2.ximgproc.segmentation.createGraphSegmentation(float(sigma), float(k), int(min_size))
+    segments = segmenter.processImage(rgb)
     height, width = rgb.shape[:2]
     return relabel_by_area(segments, min_area * height * width / reference_area)
