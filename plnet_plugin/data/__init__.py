@@ -12,6 +12,8 @@ _EXPORTS: dict[str, str] = {
     "SyntheticScene": "plnet_plugin.data.synthetic",
     "write_synthetic_dataset": "plnet_plugin.data.synthetic",
     "SequenceDataset": "plnet_plugin.data.sequence",
+    "collate_samples": "plnet_plugin.data.sequence",
+    "AugmentConfig": "plnet_plugin.data.augment",
     "SyntheticIndoor": "plnet_plugin.data.sequence",
     "NYUDepthV2Train": "plnet_plugin.data.nyu_train",
     "FolderVideo": "plnet_plugin.data.folder",
