@@ -69,27 +69,40 @@ def intersect_room_interior(
     return t, face
 
 
-def box_entry(rel: torch.Tensor, dirs: torch.Tensor, half: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+def box_entry(
+    rel: torch.Tensor, dirs: torch.Tensor, half: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Entry distance into boxes rotated about the vertical (slab method), element-wise.
 
     All arguments broadcast against each other: ``rel`` (..., 3) ray origin minus box centre,
     ``dirs`` (..., 3), ``half`` (..., 3) half extents along the box axes, ``cos``/``sin`` (...) of
-    the box yaw (box axis x points to (cos, sin, 0)). Returns ``t`` (...), ``inf`` for a miss.
+    the box yaw (box axis x points to (cos, sin, 0)).
+
+    Returns:
+        ``t`` (...), ``inf`` for a miss, and the entry ``face`` (...) int64: ``2 * axis + 1`` for
+        the face at ``+half[axis]``, ``2 * axis`` for the face at ``-half[axis]``.
     """
     rx, ry, rz = rel.unbind(-1)
     dx, dy, dz = dirs.unbind(-1)
     hx, hy, hz = half.unbind(-1)
-    near = far = None
-    for d_axis, o_axis, h_axis in ((cos * dx + sin * dy, cos * rx + sin * ry, hx),
-                                   (cos * dy - sin * dx, cos * ry - sin * rx, hy), (dz, rz, hz)):
+    near = far = face = None
+    for axis, (d_axis, o_axis, h_axis) in enumerate(((cos * dx + sin * dy, cos * rx + sin * ry, hx),
+                                                     (cos * dy - sin * dx, cos * ry - sin * rx, hy), (dz, rz, hz))):
         # a ray parallel to a slab gets a huge finite 1/d, so 0 * inf never makes a NaN
         inv = 1.0 / torch.where(d_axis == 0, 1e-20, d_axis)
         mid = -o_axis * inv
         spread = h_axis * inv.abs()
-        near = mid - spread if near is None else torch.maximum(near, mid - spread)
-        far = mid + spread if far is None else torch.minimum(far, mid + spread)
+        enter, leave = mid - spread, mid + spread
+        face_axis = 2 * axis + (d_axis < 0).long()
+        if near is None:
+            near, far, face = enter, leave, face_axis
+        else:
+            later = enter > near
+            face = torch.where(later, face_axis, face)
+            near = torch.where(later, enter, near)
+            far = torch.minimum(far, leave)
     hit = (far >= near) & (near > MIN_DISTANCE)
-    return torch.where(hit, near, torch.full_like(near, float("inf")))
+    return torch.where(hit, near, torch.full_like(near, float("inf"))), face
 
 
 def _quadratic_near(a: torch.Tensor, half_b: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
@@ -146,8 +159,8 @@ def intersect_boxes(
         ``t`` (N,) and the box ``index`` (N,).
     """
     _check_rays(origin, dirs)
-    t = box_entry((origin - center)[:, None], dirs[None], half[:, None], torch.cos(yaw)[:, None],
-                  torch.sin(yaw)[:, None])
+    t, _ = box_entry((origin - center)[:, None], dirs[None], half[:, None], torch.cos(yaw)[:, None],
+                     torch.sin(yaw)[:, None])
     return _nearest(t)
 
 

@@ -150,12 +150,12 @@ class SyntheticScene:
 
     def _cast(
         self, origin: torch.Tensor, dirs: torch.Tensor, rects: torch.Tensor, row0: int
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Nearest hit of the rays of the pixel rows starting at ``row0`` (``dirs`` (N, 3), whole rows).
 
         Boxes, cylinders and spheres are only tested on the (object, pixel) pairs inside each
         object's conservative screen rectangle ``rects`` (P, 4), so the work follows the objects'
-        image area. Returns depth ``t`` (N,), surface index (N,) (-1 for "a box") and box index (N,).
+        image area. Returns depth ``t`` (N,) and surface index (N,).
         """
         S, n = self.surfaces, len(dirs)
         t, surface = intersect_room_interior(origin, dirs, self._room)
@@ -163,13 +163,13 @@ class SyntheticScene:
         d = dirs.index_select(0, pixel)
         n_box, n_cyl = len(self._box_packed), len(self._cyl_packed)
         kinds = (obj < n_box, (obj >= n_box) & (obj < n_box + n_cyl), obj >= n_box + n_cyl)
-        box_index = torch.zeros(n, dtype=torch.long, device=dirs.device)
         for kind, selected in enumerate(kinds):
             o, pix, dk = obj[selected], pixel[selected], d[selected]
             if kind == 0:
                 p = self._box_packed.index_select(0, o)
-                t_k, index = nearest_per_pixel(box_entry(origin - p[:, 0:3], dk, p[:, 3:6], p[:, 6], p[:, 7]), o, pix, n)
-                box_index, surface_k = index, torch.full_like(index, -1)
+                t_pair, face = box_entry(origin - p[:, 0:3], dk, p[:, 3:6], p[:, 6], p[:, 7])
+                t_k, index = nearest_per_pixel(t_pair, 6 * o + face, pix, n)
+                surface_k = S.first_box + index
             elif kind == 1:
                 c = o - n_box
                 p = self._cyl_packed.index_select(0, c)
@@ -185,16 +185,15 @@ class SyntheticScene:
             closer = t_k < t
             surface = torch.where(closer, surface_k, surface)
             t = torch.where(closer, t_k, t)
-        return t, surface, box_index
+        return t, surface
 
     def _shade(
-        self, dirs: torch.Tensor, origin: torch.Tensor, t: torch.Tensor, surface: torch.Tensor, box_index: torch.Tensor,
-        deco_rects: torch.Tensor, row0: int,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Linear colour (N, 3) in [0, 1] and the final surface index (N,) of the band's hits."""
+        self, dirs: torch.Tensor, origin: torch.Tensor, t: torch.Tensor, surface: torch.Tensor, deco_rects: torch.Tensor,
+        row0: int,
+    ) -> torch.Tensor:
+        """Linear colour (N, 3) in [0, 1] of the band's hits (decorations from ``deco_rects``)."""
         S = self.surfaces
         points = origin + t[:, None] * dirs
-        surface = self._box_faces(points, box_index, surface)
         frame = S.frame.index_select(0, surface)
         rel = points - frame[:, 0:3]
         normal = frame[:, 9:12]
@@ -225,24 +224,7 @@ class SyntheticScene:
             salt = torch.where(on_deco, 10_000 + deco, salt)
             st = torch.where(on_deco[:, None], st - self._deco_corner.index_select(0, deco), st)
         colour = albedo(st, material, S.materials, self.noise, salt) * self._irradiance(points, normal)
-        return colour, surface
-
-    def _box_faces(self, points: torch.Tensor, box_index: torch.Tensor, surface: torch.Tensor) -> torch.Tensor:
-        """Replace the box marker -1 in ``surface`` by the index of the face that was hit."""
-        on_box = surface < 0
-        if not bool(on_box.any()):
-            return surface
-        p = self._box_packed.index_select(0, box_index)
-        rel = points - p[:, 0:3]
-        c, s = p[:, 6], p[:, 7]
-        local = torch.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1], rel[:, 2]], 1)
-        r = local.abs() / p[:, 3:6]
-        x_wins = (r[:, 0] >= r[:, 1]) & (r[:, 0] >= r[:, 2])
-        y_wins = ~x_wins & (r[:, 1] >= r[:, 2])
-        axis = torch.where(x_wins, 0, torch.where(y_wins, 1, 2))
-        coord = torch.where(x_wins, local[:, 0], torch.where(y_wins, local[:, 1], local[:, 2]))
-        face = self.surfaces.first_box + 6 * box_index + 2 * axis + (coord > 0).long()
-        return torch.where(on_box, face, surface)
+        return colour
 
     def _irradiance(self, points: torch.Tensor, normal: torch.Tensor) -> torch.Tensor:
         """(N, 3) Lambertian irradiance: ambient + sum of point lights with inverse-square fall-off."""
@@ -268,8 +250,8 @@ class SyntheticScene:
         parts = []
         for row0 in range(0, H, BAND_ROWS):
             band = dirs[row0 * W : min(H, row0 + BAND_ROWS) * W]
-            t, surface, box_index = self._cast(origin, band, rects, row0)
-            parts.append((t, *self._shade(band, origin, t, surface, box_index, deco_rects, row0)))
+            t, surface = self._cast(origin, band, rects, row0)
+            parts.append((t, self._shade(band, origin, t, surface, deco_rects, row0), surface))
         depth, colour, surface = (torch.cat(p) for p in zip(*parts))
         levels = len(self._gamma) - 1
         colour = self._gamma.take((colour.clamp(0, 1) * levels + 0.5).long())
