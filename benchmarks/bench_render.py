@@ -1,9 +1,10 @@
 """Synthetic renderer speed and scene statistics.
 
 Renders frames of several scenes at 240x320 (ray casting, shading, plane ids and visible lines;
-no disk) with 1 and 2 torch threads and reports frames/s from wall-clock time and from the
-process CPU time (the CPU figure divided by the threads is what an idle machine would give when
-other jobs share the cores).  Also reports the camera baseline between t and t+k and the
+no disk) with 1 and 2 torch threads, and with 2 single-threaded processes at once (how
+``plnet synth --workers 2`` uses two cores), and reports frames/s from wall-clock time and the
+CPU time per frame (1000 / cpu ms is the rate one idle core gives when other jobs share the
+machine).  Also reports the camera baseline between t and t+k and the
 low-texture pixel share.  Prints a table and writes ``benchmarks/results/bench_render.json``.
 
     OMP_NUM_THREADS=2 python benchmarks/bench_render.py
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import platform
 import time
@@ -42,6 +44,29 @@ def time_render(seeds: list[int], frames: int, height: int, width: int, threads:
     return {"threads": threads, "frames": n, "wall_fps": n / wall, "cpu_ms_per_frame": 1e3 * cpu / n}
 
 
+def _render_worker(job: tuple[int, int, int, int]) -> tuple[int, float, float, float]:
+    """Render ``frames`` frames of scene ``seed`` single-threaded; returns (frames, start, end, cpu s)."""
+    seed, frames, height, width = job
+    torch.set_num_threads(1)
+    scene = SyntheticScene(seed=seed, height=height, width=width, num_frames=max(frames, 2) * 10)
+    scene.render(0)
+    start, c0 = time.time(), time.process_time()
+    for i in range(frames):
+        scene.render(i * 10)
+    return frames, start, time.time(), time.process_time() - c0
+
+
+def time_processes(seeds: list[int], frames: int, height: int, width: int, processes: int) -> dict:
+    """Aggregate frames/s of ``processes`` single-threaded processes rendering different scenes at once."""
+    jobs = [(seeds[i % len(seeds)], frames, height, width) for i in range(processes)]
+    with multiprocessing.get_context("spawn").Pool(processes) as pool:
+        out = pool.map(_render_worker, jobs)
+    n = sum(o[0] for o in out)
+    span = max(o[2] for o in out) - min(o[1] for o in out)
+    return {"processes": processes, "frames": n, "wall_fps": n / span,
+            "cpu_ms_per_frame": 1e3 * sum(o[3] for o in out) / n}
+
+
 def scene_statistics(seeds: list[int], height: int, width: int) -> dict:
     moves = {k: [] for k in (1, 2, 3, 5, 10)}
     shares = []
@@ -68,14 +93,17 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--processes", type=int, default=2, help="also time this many 1-thread processes at once")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "bench_render.json")
     args = parser.parse_args()
     seeds = list(range(args.scenes))
     load_before = os.getloadavg()
     timings = [time_render(seeds, args.frames, args.height, args.width, t) for t in args.threads]
+    parallel = time_processes(seeds, args.frames * len(seeds), args.height, args.width, args.processes)
     stats = scene_statistics(seeds, args.height, args.width)
     result = {
-        "resolution": [args.height, args.width], "scenes": args.scenes, "timings": timings, **stats,
+        "resolution": [args.height, args.width], "scenes": args.scenes, "timings": timings, "processes": parallel,
+        **stats,
         "load_average_before": load_before, "load_average_after": os.getloadavg(), "cpu_count": os.cpu_count(),
         "torch": torch.__version__, "machine": platform.processor() or platform.machine(),
     }
@@ -84,6 +112,8 @@ def main() -> None:
     print(f"{'threads':>7} {'frames':>6} {'wall fps':>9} {'cpu ms/frame':>13}")
     for t in timings:
         print(f"{t['threads']:>7} {t['frames']:>6} {t['wall_fps']:>9.1f} {t['cpu_ms_per_frame']:>13.1f}")
+    print(f"{parallel['processes']} single-threaded processes at once: {parallel['frames']} frames, "
+          f"{parallel['wall_fps']:.1f} frames/s together, {parallel['cpu_ms_per_frame']:.1f} cpu ms/frame")
     print(f"{'offset k':>8} {'median cm':>10} {'p10':>6} {'p90':>6}")
     for k, v in stats["baseline_cm"].items():
         print(f"{k:>8} {v['median']:>10.2f} {v['p10']:>6.2f} {v['p90']:>6.2f}")

@@ -47,9 +47,10 @@ def test_layout_round_trips_render(tmp_path):
 
 
 def test_same_arguments_give_byte_identical_files(tmp_path):
-    for run in ("a", "b"):
+    """Two runs give the same bytes, whether the scenes are rendered in this process or in two workers."""
+    for run, workers in (("a", 1), ("b", 2)):
         write_synthetic_dataset(tmp_path / run, "test", scenes=2, frames=2, height=24, width=32, seed=3,
-                                progress=False)
+                                progress=False, workers=workers)
     a, b = tree_hashes(tmp_path / "a"), tree_hashes(tmp_path / "b")
     assert len(a) == 2 * (4 * 2 + 3) and a == b
     write_synthetic_dataset(tmp_path / "c", "test", scenes=1, frames=2, height=24, width=32, seed=4, progress=False)
@@ -76,6 +77,8 @@ def test_writer_rejects_bad_arguments(tmp_path):
         write_synthetic_dataset(tmp_path, "train", scenes=1, frames=0, progress=False)
     with pytest.raises(ValueError, match="seed"):
         write_synthetic_dataset(tmp_path, "train", scenes=1, frames=1, seed=TEST_SEED_OFFSET, progress=False)
+    with pytest.raises(ValueError, match="workers"):
+        write_synthetic_dataset(tmp_path, "train", scenes=1, frames=1, progress=False, workers=0)
 
 
 def test_cli_writes_train_and_disjoint_test_split(tmp_path, capsys):

@@ -29,6 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise", type=float, default=0.0,
                         help="std of Gaussian sensor noise on [0, 1] colours (default: 0, exact brightness constancy)")
     parser.add_argument("--overwrite", action="store_true", help="re-render scenes that are already complete")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="scenes rendered in parallel, one process each (default: 1; output does not depend on it)")
     parser.add_argument("--preview", type=Path, default=None,
                         help="also write a PNG contact sheet (rgb | depth | planes | lines) of the first scene")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -39,7 +41,8 @@ def main(args: argparse.Namespace) -> int:
 
     scenes = DEFAULT_SCENES[args.split] if args.scenes is None else args.scenes
     dirs = write_synthetic_dataset(args.out, args.split, scenes, args.frames, args.height, args.width, args.seed,
-                                   progress=not args.no_progress, noise_std=args.noise, overwrite=args.overwrite)
+                                   progress=not args.no_progress, noise_std=args.noise, overwrite=args.overwrite,
+                                   workers=args.workers)
     if args.preview is not None:
         import cv2
 

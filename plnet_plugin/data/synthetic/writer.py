@@ -24,10 +24,13 @@ Scene ``i`` of the train split uses seed ``seed + i``; the test split uses
 from __future__ import annotations
 
 import json
+import multiprocessing
 from pathlib import Path
+from typing import Callable
 
 import cv2
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from .render import SyntheticScene
@@ -77,6 +80,7 @@ def write_synthetic_dataset(
     *,
     noise_std: float = 0.0,
     overwrite: bool = False,
+    workers: int = 1,
 ) -> list[Path]:
     """Render ``scenes`` scenes of ``frames`` frames each into ``<out>/<split>/scene_XXXX``.
 
@@ -90,6 +94,8 @@ def write_synthetic_dataset(
         noise_std: Gaussian sensor noise on [0, 1] colours (0 keeps exact brightness constancy).
         overwrite: re-render scenes that are already complete with the same parameters
             (by default they are kept, so calling this on first use is cheap the second time).
+        workers: scenes rendered in parallel, one single-threaded process each (the files do not
+            depend on it).
 
     Returns:
         The scene directories, in order.
@@ -99,28 +105,51 @@ def write_synthetic_dataset(
             raise ValueError(f"{name} must be a positive int, got {value!r}")
     if not 0 <= seed < TEST_SEED_OFFSET - scenes:
         raise ValueError(f"seed must be in [0, {TEST_SEED_OFFSET - scenes}) to keep splits disjoint, got {seed}")
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive int, got {workers!r}")
     root = Path(out) / split
     dirs = [root / f"scene_{i:04d}" for i in range(scenes)]
-    bar = tqdm(total=scenes * frames, desc=f"synth {split}", unit="frame", disable=not progress)
+    jobs = []
     for i, directory in enumerate(dirs):
         meta = {"generator_version": GENERATOR_VERSION, "seed": scene_seed(split, seed, i), "frames": frames,
                 "height": height, "width": width, "noise_std": noise_std}
         marker = directory / "scene.json"
-        if not overwrite and marker.exists() and json.loads(marker.read_text()) == meta:
-            bar.update(frames)
-            continue
-        for sub in ("rgb", "depth", "planes", "lines"):
-            (directory / sub).mkdir(parents=True, exist_ok=True)
-        marker.unlink(missing_ok=True)
-        scene = SyntheticScene(meta["seed"], height, width, frames, noise_std=noise_std)
-        K = scene.K
-        (directory / "intrinsics.txt").write_text(
-            f"{K[0, 0]:.10g} {K[1, 1]:.10g} {K[0, 2]:.10g} {K[1, 2]:.10g} {width} {height}\n")
-        rows = scene.poses[:, :3, :].reshape(frames, 12).numpy()
-        (directory / "poses.txt").write_text("".join(" ".join(f"{x:.10f}" for x in r) + "\n" for r in rows))
-        for f in range(frames):
-            write_frame(directory, f, scene.render(f))
-            bar.update(1)
-        marker.write_text(json.dumps(meta, indent=1) + "\n")
+        if overwrite or not marker.exists() or json.loads(marker.read_text()) != meta:
+            jobs.append((directory, meta))
+    bar = tqdm(total=scenes * frames, initial=(scenes - len(jobs)) * frames, desc=f"synth {split}", unit="frame",
+               disable=not progress)
+    if workers == 1 or len(jobs) <= 1:
+        for directory, meta in jobs:
+            write_scene(directory, meta, bar.update)
+    else:
+        context = multiprocessing.get_context("spawn")
+        with context.Pool(min(workers, len(jobs)), initializer=torch.set_num_threads, initargs=(1,)) as pool:
+            for _ in pool.imap_unordered(_write_scene_job, jobs):
+                bar.update(frames)
     bar.close()
     return dirs
+
+
+def _write_scene_job(job: tuple[Path, dict]) -> None:
+    write_scene(*job)
+
+
+def write_scene(directory: Path, meta: dict, on_frame: Callable[[int], object] | None = None) -> None:
+    """Render one scene described by ``meta`` (seed, frames, height, width, noise_std) into ``directory``;
+    ``scene.json`` is written last, so an interrupted scene is re-rendered next time."""
+    for sub in ("rgb", "depth", "planes", "lines"):
+        (directory / sub).mkdir(parents=True, exist_ok=True)
+    marker = directory / "scene.json"
+    marker.unlink(missing_ok=True)
+    frames, height, width = meta["frames"], meta["height"], meta["width"]
+    scene = SyntheticScene(meta["seed"], height, width, frames, noise_std=meta["noise_std"])
+    K = scene.K
+    (directory / "intrinsics.txt").write_text(
+        f"{K[0, 0]:.10g} {K[1, 1]:.10g} {K[0, 2]:.10g} {K[1, 2]:.10g} {width} {height}\n")
+    rows = scene.poses[:, :3, :].reshape(frames, 12).numpy()
+    (directory / "poses.txt").write_text("".join(" ".join(f"{x:.10f}" for x in r) + "\n" for r in rows))
+    for f in range(frames):
+        write_frame(directory, f, scene.render(f))
+        if on_frame is not None:
+            on_frame(1)
+    marker.write_text(json.dumps(meta, indent=1) + "\n")
