@@ -136,6 +136,12 @@ def door(rng: np.random.Generator) -> Material:
                     noise_amp=inner.noise_amp, freq_s=inner.freq_s, freq_t=inner.freq_t)
 
 
+def light_panel(rng: np.random.Generator) -> Material:
+    """Ceiling light panel: near-white diffuser with a grid of louvres."""
+    louvre = float(rng.uniform(0.1, 0.3))
+    return Material((0.99, 0.99, 0.97), cell_s=louvre, cell_t=louvre, gap=0.008, gap_shade=0.8, noise_amp=0.01)
+
+
 def plain(rng: np.random.Generator) -> Material:
     """Smooth curved objects (vases, bins, balls): saturated colour, faint noise."""
     base = _colour(rng, tuple(rng.uniform(0.1, 0.95, 3)), 0.03, (0.8, 1.0))
@@ -154,6 +160,7 @@ PRESETS: dict[str, Callable[[np.random.Generator], Material]] = {
     "poster": poster,
     "window": window,
     "door": door,
+    "light_panel": light_panel,
     "plain": plain,
 }
 

@@ -8,8 +8,8 @@ tensors the renderer gathers from, and :func:`world_segments` lists its straight
 Surfaces and plane instances
     Every planar surface gets its own plane id (1..): the six room faces, the six faces of every
     box, the top cap of every cylinder.  Curved surfaces (cylinder sides, spheres) get id 0.
-    Decorations (doors, windows, posters, rugs) are coplanar rectangles painted onto a wall or the
-    floor: they change the albedo and create image lines, but they lie on the geometric plane of
+    Decorations (doors, windows, posters, rugs, ceiling light panels) are coplanar rectangles
+    painted onto a wall, the floor or the ceiling: they change the albedo and create image lines, but they lie on the geometric plane of
     their host, so they carry the **host's** plane id.
 
 >>> import numpy as np
@@ -37,7 +37,7 @@ class SceneConfig:
     room_height: tuple[float, float] = (2.4, 3.2)
     furniture: tuple[int, int] = (3, 10)
     curved: tuple[int, int] = (0, 3)
-    decorations: tuple[int, int] = (3, 8)
+    decorations: tuple[int, int] = (3, 9)
     lights: tuple[int, int] = (1, 3)
     ambient: tuple[float, float] = (0.3, 0.45)
     path_clearance: float = 0.45
@@ -229,8 +229,10 @@ def _sample_curved(rng, room, placer, boxes, materials, count):
     return cyl, sph
 
 
-#: host room faces of decorations: (face, kind) choices with weights
-DECORATIONS = (("door", 0.2), ("window", 0.2), ("poster", 0.4), ("rug", 0.2))
+#: decoration kinds with their sampling weights; rugs lie on the floor, light panels on the
+#: ceiling, the rest on a wall
+DECORATIONS = (("door", 0.2), ("window", 0.2), ("poster", 0.4), ("rug", 0.2), ("light_panel", 0.2))
+DECORATION_FACE = {"rug": 4, "light_panel": 5}
 
 
 def room_face_frame(room: np.ndarray, face: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -256,9 +258,9 @@ def _sample_decorations(rng, room, materials, count):
     weights = np.array([w for _, w in DECORATIONS])
     for _ in range(count):
         kind = kinds[rng.choice(len(kinds), p=weights / weights.sum())]
-        face = 4 if kind == "rug" else int(rng.integers(4))
+        face = DECORATION_FACE.get(kind, int(rng.integers(4)))
         extent_s = room[1] if face < 2 else room[0]
-        extent_t = room[1] if face == 4 else room[2]
+        extent_t = room[1] if face >= 4 else room[2]
         if kind == "door":
             size = np.array([rng.uniform(0.8, 0.95), rng.uniform(2.0, 2.15)])
             lo_t = 0.0
@@ -268,6 +270,9 @@ def _sample_decorations(rng, room, materials, count):
         elif kind == "poster":
             size = rng.uniform(0.3, 1.0, 2)
             lo_t = rng.uniform(1.1, 1.8) - size[1] / 2
+        elif kind == "light_panel":
+            size = np.array([0.6, 0.6]) if rng.random() < 0.5 else np.array([1.2, 0.3])[:: rng.choice([-1, 1])]
+            lo_t = rng.uniform(0.3, max(0.31, extent_t - size[1] - 0.3))
         else:
             size = np.array([rng.uniform(1.0, 2.5), rng.uniform(0.8, 2.0)])
             lo_t = rng.uniform(0.2, max(0.21, extent_t - size[1] - 0.2))
