@@ -192,6 +192,17 @@ def test_named_folder_dataset_with_plnet_priors_feeds_the_trainer(tmp_path):
     assert torch.isfinite(losses["loss"]) and losses["loss/pc"].item() > 0
 
 
+def test_own_loaders_without_labels_need_extract_labels():
+    trainer = make_trainer()   # keeps the stand-in's own loader: K per scale, no labels, no rays
+    md2.attach(trainer, dataset=None)
+    with pytest.raises(ValueError, match="extract_labels=True"):
+        trainer.process_batch(next(iter(trainer.train_loader)))
+    trainer = make_trainer()
+    md2.attach(trainer, dataset=None, extract_labels=True)
+    _, losses = trainer.process_batch(next(iter(trainer.train_loader)))
+    assert {"loss/cos", "loss/pc", "loss/lc"} <= set(losses) and torch.isfinite(losses["loss"])
+
+
 def test_decoder_discovery_and_errors():
     encoder = networks.ResnetEncoder(18, False)
     decoder = md2.PlanarDisparityDecoder(networks.DepthDecoder(encoder.num_ch_enc, [0, 2]), [0, 2], 0.1, 10.0)
