@@ -32,8 +32,9 @@ def test_two_process_ddp_run(tmp_path):
            "-m", "plnet_plugin", "train", "--data", str(data), "--height", str(HEIGHT), "--width", str(WIDTH),
            "--frame-step", "1", "--batch-size", "2", "--max-steps", "3", "--method", "baseline",
            "--device", "cpu", "--no-progress", "--log-every", "1", "--out", str(run), "--plugin", "test_ddp"]
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300, check=False)
+    errors = [line for line in done.stderr.splitlines() if "Error" in line or "error" in line]
+    assert done.returncode == 0, "\n".join(errors[:20]) + "\n" + done.stdout[-2000:] + done.stderr[-4000:]
     assert done.stdout.count("done: step 3") == 1  # rank 0 only
     assert load_checkpoint(run / "checkpoints" / "last.pt")["step"] == 3
     assert [json.loads(line)["step"] for line in (run / "metrics.jsonl").read_text().splitlines()] == [1, 2, 3]
