@@ -9,11 +9,13 @@ Unlike the reference code, the region that contains pixel (0, 0) (the segmenter'
 large wall or ceiling) is kept like any other region.
 
 Calibration of ``k`` (OpenCV) against the paper's scikit-image ``felzenszwalb(scale=100,
-sigma=0.5, min_size=50)``: on clean synthetic indoor pictures any k in 75..150 gives the same
-regions, but with camera-like noise (sigma 6-10 grey levels) OpenCV's k=100 over-segments compared
-with scikit-image (its smoothing and rounding differ), and k=125 matches scikit-image's kept-region
-count and overlap best. ``DEFAULT_K = 125`` is that calibration; the measured table is in
-``docs/priors.md`` and ``benchmarks/bench_priors.py`` re-measures it.
+sigma=0.5, min_size=50)``: scikit-image divides ``scale`` by 255, so on paper k=100 is the same
+threshold, but the implementations differ in detail. Measured on synthetic indoor pictures
+(``docs/priors.md``): on clean flat-shaded rooms any k in 75..150 gives the same regions; with
+camera-like noise OpenCV's k=100 over-segments and k=125..150 match best; on noise-free textured
+frames k=75..100 is slightly closer. ``DEFAULT_K = 125`` has the best mean overlap with
+scikit-image's regions over these conditions (0.874; k=100: 0.836); ``benchmarks/bench_priors.py``
+re-measures the table.
 """
 
 from __future__ import annotations
