@@ -102,3 +102,17 @@ def test_cli_reports_a_corrupt_checkpoint(tmp_path, capsys):
                   "--device", "cpu", "--method", "baseline"])
     assert main(args) == 2
     assert "corrupt" in capsys.readouterr().err
+
+
+def test_amp_and_cuda_need_a_gpu(tmp_path):
+    import torch
+
+    from plnet_plugin.baseline.trainer import Trainer, resolve_device
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    with pytest.raises(ValueError, match="--amp needs a CUDA device"):
+        Trainer(TrainConfig(amp=True, device="cpu", data=str(tmp_path)))
+    with pytest.raises(ValueError, match="CUDA is not available"):
+        resolve_device("cuda")
+    assert resolve_device("auto").type == "cpu"
