@@ -55,23 +55,30 @@ STRUCTURE_SUMS: tuple[str, ...] = (
 )
 
 
+def _segment_summer(segment: torch.Tensor, num: int):
+    """``values (M,) -> (num,)`` sums over the instances of ``segment``, for repeated use."""
+    lanes = SUM_LANES if segment.device.type == "cpu" else 1
+    if lanes > 1:
+        lane = torch.arange(segment.numel(), device=segment.device).bitwise_and_(lanes - 1)
+        segment = segment * lanes + lane
+
+    def segment_sum(values: torch.Tensor) -> torch.Tensor:
+        out = torch.zeros(num * lanes, dtype=values.dtype, device=values.device).index_add_(0, segment, values)
+        return out.view(num, lanes).sum(1)
+
+    return segment_sum
+
+
 def _fit_instances(points: tuple[torch.Tensor, torch.Tensor, torch.Tensor], segment: torch.Tensor,
-                   counts: torch.Tensor, kind: str):
+                   counts: torch.Tensor, kind: str, segment_sum):
     """TLS fit of every instance from per-point coordinates (x, y, z), each (M,).
 
     Returns per-point deviations (M,) and per-instance max deviation, deviation sum and residual
-    ratio (num,). The covariance comes from one pass of segment sums, E[X X^T] - mean mean^T, which
-    float64 keeps accurate far below a micrometre for indoor scenes.
+    ratio (num,). The covariance comes from one pass of segment sums (``segment_sum``, from
+    :func:`_segment_summer`), E[X X^T] - mean mean^T, which float64 keeps accurate far below a
+    micrometre for indoor scenes.
     """
     num = counts.numel()
-
-    lanes = SUM_LANES if segment.device.type == "cpu" else 1
-    wide = segment * lanes + torch.arange(segment.numel(), device=segment.device) % lanes if lanes > 1 else segment
-
-    def segment_sum(values: torch.Tensor) -> torch.Tensor:
-        out = torch.zeros(num * lanes, dtype=values.dtype, device=values.device).index_add_(0, wide, values)
-        return out.view(num, lanes).sum(1)
-
     x, y, z = points
     mean = torch.stack([segment_sum(c) for c in points], 1) / counts[:, None]
     second = torch.stack(
@@ -198,8 +205,11 @@ def structure_statistics(
     gt_z = gt.reshape(-1).index_select(0, pixel).to(dtype)
     pred_z = pred.reshape(-1).index_select(0, pixel).to(dtype) * scale.index_select(0, image_of_pixel)
     counts = torch.bincount(segment, minlength=num).to(dtype)
-    gt_dev, gt_max, gt_sum, gt_ratio = _fit_instances(tuple(gt_z * r for r in ray), segment, counts, kind)
-    dev, pred_max, pred_sum, pred_ratio = _fit_instances(tuple(pred_z * r for r in ray), segment, counts, kind)
+    segment_sum = _segment_summer(segment, num)
+    gt_dev, gt_max, gt_sum, gt_ratio = _fit_instances(tuple(gt_z * r for r in ray), segment, counts, kind, segment_sum)
+    dev, pred_max, pred_sum, pred_ratio = _fit_instances(
+        tuple(pred_z * r for r in ray), segment, counts, kind, segment_sum
+    )
     reliable = gt_max < max_gt_deviation
     weight = reliable.to(dtype)
 
