@@ -95,7 +95,8 @@ def test_lsd_positions_are_corrected_for_its_working_scale(scale):
 
 
 def test_room_diagonals_survive_at_the_default_scale():
-    # the four image-corner-to-back-wall edges are long oblique lines: each must be found whole
+    # the four image-corner-to-back-wall edges are long oblique lines: at least three must come
+    # out as one segment spanning most (> 60 %) of the edge
     rgb, _, edges = room_image(0)
     _, segments = pp.extract_lines(rgb)
     diagonals = edges[(edges[:, 0] != edges[:, 2]) & (edges[:, 1] != edges[:, 3])][:4]
