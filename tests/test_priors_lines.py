@@ -94,20 +94,26 @@ def test_lsd_positions_are_corrected_for_its_working_scale(scale):
     np.testing.assert_allclose(segments[0, [0, 2]], 199.5, atol=0.15)
 
 
-def test_room_diagonals_survive_at_the_default_scale():
-    # the four image-corner-to-back-wall edges are long oblique lines: at least three must come
-    # out as one segment spanning most (> 60 %) of the edge
-    rgb, _, edges = room_image(0)
-    _, segments = pp.extract_lines(rgb)
-    diagonals = edges[(edges[:, 0] != edges[:, 2]) & (edges[:, 1] != edges[:, 3])][:4]
+def _whole_diagonals(seed, **kwargs):
+    """How many of a room's four image-corner-to-back-wall edges come out as one segment
+    spanning most (> 60 %) of the edge."""
+    rgb, _, edges = room_image(seed)
+    _, segments = pp.extract_lines(rgb, **kwargs)
+    lengths = np.hypot(segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1])
     found = 0
-    for edge in diagonals:
+    for edge in edges[(edges[:, 0] != edges[:, 2]) & (edges[:, 1] != edges[:, 3])][:4]:
         ends = np.stack([point_segment_distance(segments[:, 0], segments[:, 1], edge),
                          point_segment_distance(segments[:, 2], segments[:, 3], edge)], 1)
-        lengths = np.hypot(segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1])
         on_edge = (ends < 2.0).all(1)
-        found += on_edge.any() and lengths[on_edge].max() > 0.6 * np.hypot(edge[2] - edge[0], edge[3] - edge[1])
-    assert found >= 3
+        found += bool(on_edge.any() and lengths[on_edge].max() > 0.6 * np.hypot(edge[2] - edge[0], edge[3] - edge[1]))
+    return found
+
+
+def test_oblique_room_edges_survive_at_the_default_scale_better_than_at_scale_one():
+    # some diagonals have almost no grey-level contrast, so not all 16 can be found
+    default = sum(_whole_diagonals(seed) for seed in range(4))
+    scale_one = sum(_whole_diagonals(seed, scale=1.0) for seed in range(4))
+    assert default >= 10 and default > scale_one
 
 
 def test_rasterize_matches_dense_reference_with_overlaps_and_clipping():
