@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import random
 import shutil
 import time
 import warnings
@@ -112,8 +113,6 @@ class ResumableSampler(Sampler[int]):
 def _seed_worker(worker_id: int) -> None:
     seed = torch.initial_seed() % 2**32
     np.random.seed(seed)
-    import random
-
     random.seed(seed)
 
 
@@ -202,8 +201,6 @@ class Trainer:
 
         torch.manual_seed(cfg.seed)
         np.random.seed(cfg.seed % 2**32)
-        import random
-
         random.seed(cfg.seed)
         self.pm = make_plugin_manager(list(cfg.plugins) + list(plugins), cfg.entry_points)
         prepare = PrepareSample(cfg, self.pm, cfg.plugins, cfg.entry_points)
