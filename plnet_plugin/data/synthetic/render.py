@@ -47,8 +47,8 @@ from .scene import (
 #: NYU Depth V2 Kinect colour intrinsics at 640 x 480 (fx, fy, cx, cy)
 NYU_INTRINSICS = (518.8579, 519.4696, 325.5824, 253.7362)
 
-#: rows rendered at once: bands of ~16k pixels keep temporaries in cache (and off fresh pages) on CPU
-BAND_ROWS = 48
+#: rows rendered at once: bands of ~25k pixels (at W=320) keep temporaries in cache and off fresh pages on CPU
+BAND_ROWS = 80
 #: display gamma applied to the linear radiance (through a 4096-entry table)
 GAMMA = 2.2
 
@@ -64,6 +64,17 @@ def _clip_rows(rects: torch.Tensor, row0: int, rows: int) -> torch.Tensor:
     """Pixel rectangles (P, 4) clipped to the band of ``rows`` rows from ``row0``, in band coordinates."""
     return torch.stack([rects[:, 0], rects[:, 1], rects[:, 2].clamp_min(row0) - row0,
                         rects[:, 3].clamp_max(row0 + rows - 1) - row0], 1)
+
+
+def _max3x3(image: torch.Tensor) -> torch.Tensor:
+    """(H, W) maximum over each pixel's 3 x 3 neighbourhood (inside the image), as separable shifts."""
+    rows = image.clone()
+    rows[1:] = torch.maximum(rows[1:], image[:-1])
+    rows[:-1] = torch.maximum(rows[:-1], image[1:])
+    out = rows.clone()
+    out[:, 1:] = torch.maximum(out[:, 1:], rows[:, :-1])
+    out[:, :-1] = torch.maximum(out[:, :-1], rows[:, 1:])
+    return out
 
 
 def _dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -162,9 +173,12 @@ class SyntheticScene:
         obj, pixel = rectangle_pairs(_clip_rows(rects, row0, n // self.width), self.width)
         d = dirs.index_select(0, pixel)
         n_box, n_cyl = len(self._box_packed), len(self._cyl_packed)
-        kinds = (obj < n_box, (obj >= n_box) & (obj < n_box + n_cyl), obj >= n_box + n_cyl)
-        for kind, selected in enumerate(kinds):
-            o, pix, dk = obj[selected], pixel[selected], d[selected]
+        # pairs come grouped by object, and objects are ordered boxes, cylinders, spheres
+        ends = torch.searchsorted(obj, torch.tensor([n_box, n_box + n_cyl, len(rects)], device=obj.device)).tolist()
+        for kind, (lo, hi) in enumerate(zip([0] + ends[:2], ends)):
+            if hi == lo:
+                continue
+            o, pix, dk = obj[lo:hi], pixel[lo:hi], d[lo:hi]
             if kind == 0:
                 p = self._box_packed.index_select(0, o)
                 t_pair, face = box_entry(origin - p[:, 0:3], dk, p[:, 3:6], p[:, 6], p[:, 7])
@@ -319,7 +333,7 @@ def visible_segments(
     pts = a[:, None] + s[..., None] * (b - a)[:, None]
     u = fx * pts[..., 0] / pts[..., 2] + cx
     v = fy * pts[..., 1] / pts[..., 2] + cy
-    far = torch.nn.functional.max_pool2d(depth[None, None].float(), 3, stride=1, padding=1)[0, 0].double()
+    far = _max3x3(depth).double()
     ui = u.round().long().clamp(0, W - 1)
     vi = v.round().long().clamp(0, H - 1)
     z = pts[..., 2]
