@@ -15,6 +15,9 @@ MODULES = [
     "plnet_plugin.losses.smoothness",
     "plnet_plugin.losses.superpixel_plane",
     "plnet_plugin.priors.sampler",
+    "plnet_plugin.priors.superpixels",
+    "plnet_plugin.priors.lines",
+    "plnet_plugin.priors.cache",
 ]
 
 
