@@ -19,6 +19,7 @@ from plnet_plugin.baseline.hookspec import hookimpl
 def plnet_on_batch(batch, config, generator):
     """Plugin side of the test (``--plugin test_ddp``): each rank records the samples it trains on."""
     path = Path(config.out) / f"indices_rank{os.environ['RANK']}.jsonl"
+    path.parent.mkdir(parents=True, exist_ok=True)  # rank 1 may get here before rank 0 made the run folder
     with open(path, "a") as fh:
         fh.write(json.dumps(batch["index"].tolist()) + "\n")
 
