@@ -10,7 +10,7 @@ running code.
 Example:
     >>> import tempfile, os
     >>> path = os.path.join(tempfile.mkdtemp(), "c.pt")
-    >>> save_checkpoint({"step": 3, "rng": rng_state()}, path)
+    >>> _ = save_checkpoint({"step": 3, "rng": rng_state()}, path)
     >>> load_checkpoint(path)["step"]
     3
 """

@@ -21,7 +21,7 @@ import json
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 METHODS = ("baseline", "plnet")
 DATASETS = ("synthetic", "nyu", "folder")

@@ -58,9 +58,9 @@ def photometric_error(pred: torch.Tensor, target: torch.Tensor, alpha: float = 0
         (..., 1, H, W).
 
     Example:
-        >>> a, b = torch.zeros(1, 3, 4, 4), torch.full((1, 3, 4, 4), 0.5)
-        >>> round(float(photometric_error(a, b).mean()), 3)  # flat images: SSIM term is 0
-        0.075
+        >>> a, b = torch.full((1, 3, 4, 4), 0.4), torch.full((1, 3, 4, 4), 0.5)
+        >>> round(float(photometric_error(a, b).mean()), 4)  # flat: SSIM = (2ab + C1) / (a^2 + b^2 + C1)
+        0.0254
     """
     if pred.shape != target.shape or pred.ndim < 4:
         raise ValueError(f"pred and target must have the same (..., C, H, W) shape, got {tuple(pred.shape)}, {tuple(target.shape)}")
