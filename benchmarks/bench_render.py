@@ -69,12 +69,17 @@ def time_processes(seeds: list[int], frames: int, height: int, width: int, proce
 
 def scene_statistics(seeds: list[int], height: int, width: int) -> dict:
     moves = {k: [] for k in (1, 2, 3, 5, 10)}
+    turns = {k: [] for k in moves}
     shares = []
     for seed in seeds:
         s = SyntheticScene(seed=seed, height=height, width=width, num_frames=300)
         pos = s.poses[:, :3, 3].numpy()
+        rot = s.poses[:, :3, :3].numpy()
         for k in moves:
             moves[k].extend(np.linalg.norm(pos[k:] - pos[:-k], axis=1))
+            rel = np.einsum("fji,fjk->fik", rot[:-k], rot[k:])
+            cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)
+            turns[k].extend(np.degrees(np.arccos(cos)))
         for index in (0, 100, 200, 299):
             grey = cv2.cvtColor(s.render(index)["rgb"].numpy(), cv2.COLOR_RGB2GRAY).astype(np.float32) / 255
             grad = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0) / 8, cv2.Sobel(grey, cv2.CV_32F, 0, 1) / 8)
@@ -82,6 +87,8 @@ def scene_statistics(seeds: list[int], height: int, width: int) -> dict:
     return {
         "baseline_cm": {str(k): {"median": 100 * float(np.median(v)), "p10": 100 * float(np.percentile(v, 10)),
                                  "p90": 100 * float(np.percentile(v, 90))} for k, v in moves.items()},
+        "rotation_deg": {str(k): {"median": float(np.median(v)), "p90": float(np.percentile(v, 90))}
+                         for k, v in turns.items()},
         "low_texture_share": {"mean": float(np.mean(shares)), "min": float(np.min(shares)), "max": float(np.max(shares))},
     }
 
@@ -114,9 +121,10 @@ def main() -> None:
         print(f"{t['threads']:>7} {t['frames']:>6} {t['wall_fps']:>9.1f} {t['cpu_ms_per_frame']:>13.1f}")
     print(f"{parallel['processes']} single-threaded processes at once: {parallel['frames']} frames, "
           f"{parallel['wall_fps']:.1f} frames/s together, {parallel['cpu_ms_per_frame']:.1f} cpu ms/frame")
-    print(f"{'offset k':>8} {'median cm':>10} {'p10':>6} {'p90':>6}")
+    print(f"{'offset k':>8} {'median cm':>10} {'p10':>6} {'p90':>6} {'median deg':>11} {'p90 deg':>8}")
     for k, v in stats["baseline_cm"].items():
-        print(f"{k:>8} {v['median']:>10.2f} {v['p10']:>6.2f} {v['p90']:>6.2f}")
+        r = stats["rotation_deg"][k]
+        print(f"{k:>8} {v['median']:>10.2f} {v['p10']:>6.2f} {v['p90']:>6.2f} {r['median']:>11.2f} {r['p90']:>8.2f}")
     lt = stats["low_texture_share"]
     print(f"low-texture share (5x5 max |grad| < 0.01): mean {lt['mean']:.2f} min {lt['min']:.2f} max {lt['max']:.2f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
