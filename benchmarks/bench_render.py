@@ -75,8 +75,8 @@ def scene_statistics(seeds: list[int], height: int, width: int) -> dict:
         s = SyntheticScene(seed=seed, height=height, width=width, num_frames=300)
         pos = s.poses[:, :3, 3].numpy()
         rot = s.poses[:, :3, :3].numpy()
-        for k in moves:
-            moves[k].extend(np.linalg.norm(pos[k:] - pos[:-k], axis=1))
+        for k, move in moves.items():
+            move.extend(np.linalg.norm(pos[k:] - pos[:-k], axis=1))
             rel = np.einsum("fji,fjk->fik", rot[:-k], rot[k:])
             cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)
             turns[k].extend(np.degrees(np.arccos(cos)))

@@ -59,7 +59,7 @@ def test_same_arguments_give_byte_identical_files(tmp_path):
 
 
 def test_complete_scenes_are_kept_unless_overwrite(tmp_path):
-    kwargs = dict(scenes=1, frames=2, height=12, width=16, seed=0, progress=False)
+    kwargs = {"scenes": 1, "frames": 2, "height": 12, "width": 16, "seed": 0, "progress": False}
     (directory,) = write_synthetic_dataset(tmp_path, "train", **kwargs)
     stamp = (directory / "rgb" / "000000.png").stat().st_mtime_ns
     (directory / "rgb" / "000001.png").write_bytes(b"")

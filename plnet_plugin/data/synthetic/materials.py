@@ -25,8 +25,8 @@ torch.Size([2, 3])
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import astuple, dataclass
-from typing import Callable
 
 import numpy as np
 import torch

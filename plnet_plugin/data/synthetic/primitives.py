@@ -186,7 +186,7 @@ def intersect_cylinders(
 
 
 #: the 12 edges of a parallelepiped whose 8 corners are ordered 4 * ix + 2 * iy + iz
-HULL_EDGES = torch.tensor([(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1])
+HULL_EDGES = torch.tensor([(i, j) for i in range(8) for j in range(i + 1, 8) if (i ^ j).bit_count() == 1])
 
 
 def screen_rectangles(corners: torch.Tensor, K: torch.Tensor, height: int, width: int, near: float = 0.05) -> torch.Tensor:

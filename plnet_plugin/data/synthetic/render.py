@@ -19,8 +19,6 @@ objects x pixels.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 
@@ -129,7 +127,7 @@ class SyntheticScene:
 
     def _build_tensors(self) -> None:
         L, dev = self.layout, self.device
-        f32 = dict(dtype=torch.float32, device=dev)
+        f32 = {"dtype": torch.float32, "device": dev}
         self._room = torch.tensor(L.room, **f32)
         yaw = torch.tensor(L.box_yaw, **f32)
         self._box_packed = torch.cat([torch.tensor(L.box_center, **f32).reshape(-1, 3),

@@ -395,7 +395,7 @@ def surface_tables(layout: SceneLayout, device: torch.device | str = "cpu") -> S
     arr = [np.stack([r[k] for r in rows]) for k in range(4)]
     planar_t = torch.tensor(planar, device=device)
     plane_id = torch.where(planar_t, torch.cumsum(planar_t.long(), 0), torch.zeros_like(planar_t, dtype=torch.long))
-    f32 = dict(dtype=torch.float32, device=device)
+    f32 = {"dtype": torch.float32, "device": device}
     return SurfaceTables(
         origin=torch.tensor(arr[0], **f32), axis_s=torch.tensor(arr[1], **f32), axis_t=torch.tensor(arr[2], **f32),
         normal=torch.tensor(arr[3], **f32), frame=torch.tensor(np.concatenate(arr, 1), **f32),
