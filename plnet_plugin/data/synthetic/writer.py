@@ -95,7 +95,7 @@ def write_synthetic_dataset(
         overwrite: re-render scenes that are already complete with the same parameters
             (by default they are kept, so calling this on first use is cheap the second time).
         workers: scenes rendered in parallel, one single-threaded process each (the files do not
-            depend on it).
+            depend on it). With 1, this process renders with one torch thread (restored after).
 
     Returns:
         The scene directories, in order.
@@ -119,8 +119,15 @@ def write_synthetic_dataset(
     bar = tqdm(total=scenes * frames, initial=(scenes - len(jobs)) * frames, desc=f"synth {split}", unit="frame",
                disable=not progress)
     if workers == 1 or len(jobs) <= 1:
-        for directory, meta in jobs:
-            write_scene(directory, meta, bar.update)
+        # one intra-op thread: the renderer's ops are too small to gain from more, and on a shared
+        # machine spinning OpenMP threads made it 20x slower; parallelism comes from ``workers``
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            for directory, meta in jobs:
+                write_scene(directory, meta, bar.update)
+        finally:
+            torch.set_num_threads(threads)
     else:
         context = multiprocessing.get_context("spawn")
         with context.Pool(min(workers, len(jobs)), initializer=torch.set_num_threads, initargs=(1,)) as pool:
