@@ -123,16 +123,19 @@ def test_camera_stays_clear_of_walls_and_objects(scenes):
             assert _distance_to_box(pos[:, :2], c, h, y).min() > 0.4
 
 
-def test_low_texture_share_is_large_but_not_total(scenes):
-    """Most pixels lie on near-uniform paint (the hard case for photometric losses), not all."""
+def test_low_texture_share_is_large_but_not_total():
+    """Most pixels lie on near-uniform paint (the hard case for photometric losses), not all.
+
+    The share grows with resolution (0.67 at 240x320 for seeds 0-3, see benchmarks/bench_render.py)."""
     shares = []
-    for s in scenes:
+    for seed in range(4):
+        s = SyntheticScene(seed=seed, height=120, width=160, num_frames=300)
         for index in (0, 150, 299):
             grey = cv2.cvtColor(s.render(index)["rgb"].numpy(), cv2.COLOR_RGB2GRAY).astype(np.float32) / 255
             grad = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0) / 8, cv2.Sobel(grey, cv2.CV_32F, 0, 1) / 8)
             shares.append((cv2.dilate(grad, np.ones((5, 5))) < 0.01).mean())
     shares = np.array(shares)
-    assert 0.3 < shares.mean() < 0.85
+    assert 0.35 < shares.mean() < 0.85
     assert shares.max() < 0.99 and shares.min() < 0.6
 
 

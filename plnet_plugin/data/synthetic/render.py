@@ -3,8 +3,9 @@
 :class:`SyntheticScene` samples a room and a handheld trajectory from a seed and renders any frame
 on demand, with no disk access.  One ray per pixel through the integer pixel position
 ``((u - cx)/fx, (v - cy)/fy, 1)``; the returned depth is the camera z of the hit (not the ray
-length).  Shading is Lambertian (static point lights with inverse-square fall-off plus ambient, no
-shadows, no specular), so a surface point has the same colour in every view.
+length).  Shading is Lambertian (static point lights with inverse-square fall-off plus ambient, a
+view-independent darkening near the room's edges, no shadows, no specular), so a surface point has
+the same colour in every view.
 
 Rays are cast against the room (all pixels at once) and against every box, cylinder and sphere
 on the (object, pixel) pairs inside the object's conservative screen rectangle, then reduced to
@@ -235,8 +236,17 @@ class SyntheticScene:
             material = torch.where(on_deco, self._deco_material.index_select(0, deco), material)
             salt = torch.where(on_deco, 10_000 + deco, salt)
             st = torch.where(on_deco[:, None], st - self._deco_corner.index_select(0, deco), st)
-        colour = albedo(st, material, S.materials, self.noise, salt) * self._irradiance(points, normal)
-        return colour
+        light = self._irradiance(points, normal) * self._corner_occlusion(points, surface)[:, None]
+        return albedo(st, material, S.materials, self.noise, salt) * light
+
+    def _corner_occlusion(self, points: torch.Tensor, surface: torch.Tensor) -> torch.Tensor:
+        """(N,) view-independent darkening near the room's concave edges and near the floor:
+        ``1 - 0.2 exp(-d / 0.1 m)`` with ``d`` the distance to the nearest room face other than the
+        point's own, a cheap stand-in for ambient occlusion that keeps brightness constancy."""
+        gaps = torch.cat([points, self._room - points], 1)  # distances to faces x=0, y=0, z=0, x=W, ...
+        own = torch.where(surface < 6, (surface % 2) * 3 + surface // 2, -1)
+        gaps = torch.where(torch.arange(6, device=points.device) == own[:, None], torch.inf, gaps)
+        return 1 - 0.2 * torch.exp(-gaps.amin(1).clamp_min(0) / 0.1)
 
     def _irradiance(self, points: torch.Tensor, normal: torch.Tensor) -> torch.Tensor:
         """(N, 3) Lambertian irradiance: ambient + sum of point lights with inverse-square fall-off."""

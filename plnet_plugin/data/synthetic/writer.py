@@ -39,7 +39,7 @@ from .render import SyntheticScene
 TEST_SEED_OFFSET = 1_000_000
 SPLITS = ("train", "test")
 #: bump when the renderer changes what a seed produces (scene.json records it)
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 
 
 def scene_seed(split: str, seed: int, index: int) -> int:
