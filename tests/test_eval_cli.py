@@ -272,3 +272,20 @@ def test_plnet_eval_scannet_pose_writes_metrics(tmp_path, checkpoint):
     assert summary["num_pairs"] == 2 and np.isfinite(summary["mean_rot_deg"])
     assert len(list(csv.DictReader((out / "per_pair.csv").open()))) == 2
     assert "| mean |" in (out / "report.md").read_text()
+
+
+def test_build_test_dataset_recognises_each_layout(tmp_path):
+    from plnet_plugin.evaluation.evaluate import build_test_dataset
+
+    nyu = write_nyu2_test(tmp_path / "nyu", count=1)
+    dataset, protocol = build_test_dataset("auto", nyu)
+    assert type(dataset).__name__ == "NYUDepthV2Test" and protocol == "nyu"
+    assert build_test_dataset("auto", nyu, protocol="p2net")[1] == "nyu-p2net"
+    flat = tmp_path / "scannet"
+    flat.mkdir()
+    cv2.imwrite(str(flat / "scene0000_00_color_000000.jpg"), np.zeros((24, 32, 3), np.uint8))
+    cv2.imwrite(str(flat / "scene0000_00_depth_000000.png"), np.ones((12, 16), np.uint16))
+    dataset, protocol = build_test_dataset("auto", flat)
+    assert type(dataset).__name__ == "ScanNetDepthTest" and protocol == "scannet"
+    with pytest.raises(ValueError, match="--dataset"):
+        build_test_dataset("auto", tmp_path / "nowhere")
