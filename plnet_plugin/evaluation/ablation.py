@@ -139,10 +139,10 @@ def train_config(overrides: dict, seed: int, budget: AblationBudget, data: Path,
     """The resolved TrainConfig of one run: ``method``'s preset, the budget, then ``overrides``."""
     from plnet_plugin.baseline.config import TrainConfig
 
-    values = dict(method=method, dataset="synthetic", data=str(data), out=str(out), height=budget.height,
-                  width=budget.width, batch_size=budget.batch_size, lr=budget.lr, max_steps=budget.steps,
-                  lr_decay_epochs=[], seed=seed, device=budget.device, progress=progress,
-                  save_every=budget.steps, log_every=max(1, budget.steps // 20), frame_step=budget.frame_step)
+    values = {"method": method, "dataset": "synthetic", "data": str(data), "out": str(out), "height": budget.height,
+              "width": budget.width, "batch_size": budget.batch_size, "lr": budget.lr, "max_steps": budget.steps,
+              "lr_decay_epochs": [], "seed": seed, "device": budget.device, "progress": progress,
+              "save_every": budget.steps, "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step}
     values.update(overrides)
     return TrainConfig(**values).resolve()
 
@@ -202,7 +202,7 @@ def _mean_spread(values: list[float]) -> tuple[float, float]:
 
 def format_table(rows: list[dict], protocol: str) -> str:
     """Table 3's layout for one protocol: mean over seeds (± population std when >1 seed)."""
-    lines = [f"| ID | Methods | seeds | " + " | ".join(HEADERS) + " |", "|---" * (len(HEADERS) + 3) + "|"]
+    lines = ["| ID | Methods | seeds | " + " | ".join(HEADERS) + " |", "|---" * (len(HEADERS) + 3) + "|"]
     for row in ROWS:
         chosen = [r for r in rows if r["row"] == row and r["protocol"] == protocol]
         if not chosen:
@@ -350,8 +350,10 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"plnet ablate: error: {exc}", file=sys.stderr)
         return 2
-    command = "plnet ablate " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["ablate"] else \
-        " ".join(shlex.quote(a) for a in sys.argv)
+    if sys.argv[1:2] == ["ablate"]:
+        command = shlex.join(["plnet", *sys.argv[1:]])
+    else:
+        command = shlex.join(["python", *sys.argv])
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress, command)
     for protocol in PROTOCOLS:
         print(f"\n{protocol} instances\n{format_table(report['rows'], protocol)}")

@@ -80,17 +80,28 @@ def format_table(results: dict[str, dict]) -> str:
     return "\n".join(out)
 
 
+def _titled(strip: np.ndarray, title: str) -> np.ndarray:
+    """A figure strip with a white title bar above it."""
+    import cv2
+
+    bar = np.full((18, strip.shape[1], 3), 255, dtype=np.uint8)
+    cv2.putText(bar, title, (4, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.concatenate([bar, strip], axis=0)
+
+
 def save_figures(examples: dict[str, list[dict]], folder: Path) -> list[Path]:
     """Depth strips and deviation maps of the kept test images, baseline above PLNet per image."""
-    from plnet_plugin.evaluation.report import _labelled, depth_figure, structure_figure, write_png
+    from plnet_plugin.evaluation.report import depth_figure, structure_figure, write_png
 
     depth_rows, structure_rows = [], []
     for i in range(min(len(v) for v in examples.values())):
         for name, _ in METHODS:
             ex = examples[name][i]
-            depth_rows.append(_labelled(depth_figure(ex["rgb"], ex["pred"], ex["gt"], ex["valid"]), f"{name}       "))
-            structure_rows.append(_labelled(structure_figure(ex["rgb"], ex["plane_dev_exact"], ex["line_dev_exact"]),
-                                            f"{name}       "))
+            # the figure helpers write their titles into the image they get: hand them copies
+            depth_rows.append(_titled(depth_figure(ex["rgb"].copy(), ex["pred"], ex["gt"], ex["valid"]),
+                                      f"{name}: {ex['name']}"))
+            structure_rows.append(_titled(structure_figure(ex["rgb"].copy(), ex["plane_dev_exact"],
+                                                           ex["line_dev_exact"]), f"{name}: {ex['name']}"))
     written = [write_png(folder / "demo_depth.png", np.concatenate(depth_rows, axis=0)),
                write_png(folder / "demo_structure.png", np.concatenate(structure_rows, axis=0))]
     points = point_cloud_figure({name: examples[name][0] for name, _ in METHODS}, folder / "demo_points.png")

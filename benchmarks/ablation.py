@@ -1,0 +1,21 @@
+"""The Table 3 ablation on the synthetic benchmark (same code as ``plnet ablate``).
+
+Trains rows b, d, e, f, h, j, l of PLNet's Table 3 with one budget, evaluates them on the held-out
+synthetic rooms with the pseudo and the exact instances, prints the tables and writes
+``benchmarks/results/ablation_synthetic.{json,md}`` and ``ablation_synthetic_points.png``.
+All options are those of ``plnet ablate --help``. The full CPU budget (~2 h on 2 cores)::
+
+    python benchmarks/ablation.py --steps 1500 --seeds 0 1
+
+See docs/experiments.md for the committed runs and their exact commands.
+"""
+
+import argparse
+import sys
+
+from plnet_plugin.evaluation import ablation
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ablation.add_arguments(parser)
+    sys.exit(ablation.main(parser.parse_args()))

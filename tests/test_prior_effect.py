@@ -1,0 +1,105 @@
+"""The prior-effect experiment (examples/prior_effect.py): the priors flatten and straighten.
+
+The assertions are the measured effects of the committed configuration (see docs/experiments.md):
+L_pc at least halves R_plane on the low-texture ground-truth planes; L_lc alone lowers R_line and
+the line Avg Dev but does *not* halve R_line here (-14 %), all priors together do. The
+reason is recorded in the docs; the test pins what holds so that a regression shows.
+"""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "prior_effect.py"
+
+
+@pytest.fixture(scope="module")
+def prior_effect():
+    spec = importlib.util.spec_from_file_location("prior_effect", EXAMPLE)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["prior_effect"] = module  # dataclasses resolve annotations through sys.modules
+    spec.loader.exec_module(module)
+    yield module
+    sys.modules.pop("prior_effect", None)
+
+
+@pytest.fixture(scope="module")
+def results(prior_effect):
+    out = prior_effect.run(variants=("pe", "pe+pc", "pe+lc", "pe+all"))
+    return {row["variant"]: row for row in out["rows"]} | {"start": out["start"]}
+
+
+@pytest.mark.slow
+def test_plane_consistency_halves_r_plane_on_low_texture_planes(results):
+    pe, pc = results["pe"], results["pe+pc"]
+    assert pe["lowtex_plane_num_reliable"] >= 3
+    assert pc["lowtex_plane_ratio"] <= 0.5 * pe["lowtex_plane_ratio"]
+    assert pc["lowtex_plane_avg_dev"] <= 0.5 * pe["lowtex_plane_avg_dev"]
+
+
+@pytest.mark.slow
+def test_line_consistency_straightens_lines(results):
+    pe, lc, full = results["pe"], results["pe+lc"], results["pe+all"]
+    assert pe["line_num_reliable"] >= 10
+    assert lc["line_ratio"] < pe["line_ratio"]
+    assert lc["line_avg_dev"] <= 0.7 * pe["line_avg_dev"]
+    assert full["line_ratio"] <= 0.5 * pe["line_ratio"]  # all priors together halve R_line
+
+
+@pytest.mark.slow
+def test_all_priors_beat_photometric_only_everywhere(results):
+    pe, full = results["pe"], results["pe+all"]
+    for key in ("abs_rel", "plane_avg_dev", "plane_ratio", "lowtex_plane_ratio", "line_avg_dev", "line_ratio"):
+        assert full[key] < pe[key], key
+
+
+def test_antialiased_render_matches_the_pixel_grid(prior_effect):
+    from plnet_plugin.data.synthetic import SyntheticScene
+
+    scene = SyntheticScene(0, 24 * 3, 32 * 3, num_frames=2)
+    frame = prior_effect.render_antialiased(scene, 1, 3)
+    assert frame["rgb"].shape == (3, 24, 32) and frame["depth"].shape == (24, 32)
+    # the ray of output pixel (u, v) through the new K equals the centre ray of its 3x3 block
+    hi = scene.K
+    u, v = torch.tensor(7.0), torch.tensor(5.0)
+    ray = ((u - frame["K"][0, 2]) / frame["K"][0, 0], (v - frame["K"][1, 2]) / frame["K"][1, 1])
+    ray_hi = ((3 * u + 1 - hi[0, 2]) / hi[0, 0], (3 * v + 1 - hi[1, 2]) / hi[1, 1])
+    assert torch.allclose(torch.stack(ray), torch.stack(ray_hi).to(torch.float64), atol=1e-12)
+    with pytest.raises(ValueError, match="factor"):
+        prior_effect.render_antialiased(scene, 1, 2)
+
+
+def test_line_pixels_drop_the_background_beside_an_edge(prior_effect):
+    # a fronto-parallel wall at 2 m whose left half is a box face at 1 m; one segment on the box edge
+    K = torch.tensor([[20.0, 0, 15.5], [0, 20.0, 11.5], [0, 0, 1]], dtype=torch.float64)
+    depth = torch.full((24, 32), 2.0)
+    depth[:, :16] = 1.0
+    top, bottom = (0 - 11.5) / 20.0, (23 - 11.5) / 20.0  # the edge runs through u = 15.5 at 1 m
+    frame = {"depth": depth, "K": K,
+             "lines": [{"p2d": [[15.5, 0.0], [15.5, 23.0]], "p3d": [[0.0, top, 1.0], [0.0, bottom, 1.0]]}]}
+    labels = prior_effect.line_pixels(frame, tolerance=1.5, min_length_ratio=0.1)
+    columns = np.unique(np.nonzero(labels.numpy())[1]).tolist()
+    assert columns == [15]  # column 16 is as close to the segment in the image but sees the wall behind
+    assert prior_effect.line_pixels(frame, tolerance=1.5, min_length_ratio=0.9).sum() == 0  # too short
+
+
+def test_low_texture_planes_keep_only_uniform_planes(prior_effect):
+    image = torch.zeros(1, 3, 8, 16)
+    image[..., 12:] = torch.rand(1, 3, 8, 4, generator=torch.Generator().manual_seed(0))
+    planes = torch.ones(1, 8, 16, dtype=torch.long)
+    planes[..., 12:] = 2
+    low = prior_effect.low_texture_planes(image, planes, threshold=0.05)
+    assert torch.equal(low[..., :12], planes[..., :12]) and (low[..., 12:] == 0).all()
+
+
+def test_config_rejects_bad_values(prior_effect):
+    with pytest.raises(ValueError, match="optimizer"):
+        prior_effect.PriorEffectConfig(optimizer="lbfgs")
+    with pytest.raises(ValueError, match="targets"):
+        prior_effect.PriorEffectConfig(targets=(2,))
+    with pytest.raises(ValueError, match="variants"):
+        prior_effect.run(variants=("pe+xyz",))
