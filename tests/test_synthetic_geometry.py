@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from plnet_plugin.data import SyntheticScene
-from plnet_plugin.data.synthetic import nyu_intrinsics, visible_segments
+from plnet_plugin.data.synthetic import SceneConfig, nyu_intrinsics, visible_segments
 from plnet_plugin.data.synthetic.primitives import (
     intersect_boxes,
     intersect_cylinders,
@@ -235,3 +235,12 @@ def test_depth_is_z_not_ray_length():
     # every room pixel back-projects onto the room boundary, which only holds for z depth
     room_pixels = (f["planes"].reshape(-1) >= 1) & (f["planes"].reshape(-1) <= 6)
     assert room_pixels.sum() > 100 and on_boundary[room_pixels].all()
+
+
+def test_empty_room_renders_only_room_faces():
+    config = SceneConfig(furniture=(0, 0), curved=(0, 0), decorations=(0, 0))
+    s = SyntheticScene(seed=5, height=30, width=40, num_frames=3, config=config)
+    f = s.render(1)
+    assert len(s.layout.box_center) == 0 and ((f["planes"] >= 1) & (f["planes"] <= 6)).all()
+    # the room's junctions are the only lines, and there are some in view
+    assert 0 < len(f["lines"]) <= 12
