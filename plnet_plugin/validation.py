@@ -21,8 +21,19 @@ def check_tensor(x, name: str, ndim: int, channels: int | None = None, floating:
         raise ValueError(f"{name} must be a floating-point tensor, got dtype {x.dtype}")
 
 
+def tracing() -> bool:
+    """Whether the code runs under ``torch.export``, ``torch.compile`` or ``torch.jit.trace``.
+
+    Checks that read tensor values (NaN, zero focal length) are skipped there: they would be
+    data-dependent branches in the graph.
+    """
+    return torch.compiler.is_exporting() or torch.compiler.is_compiling() or torch.jit.is_tracing()
+
+
 def check_finite(x: torch.Tensor, name: str) -> None:
-    """Check that ``x`` holds no NaN or infinity."""
+    """Check that ``x`` holds no NaN or infinity (skipped while tracing, see :func:`tracing`)."""
+    if tracing():
+        return
     if not torch.isfinite(x).all():
         raise ValueError(f"{name} contains NaN or infinite values")
 
