@@ -50,7 +50,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         trainer = Trainer(config, resume=args.resume)
         summary = trainer.train()
-    except (CheckpointError, FileNotFoundError) as exc:
+    except (CheckpointError, FileNotFoundError, ValueError) as exc:  # bad data, settings or checkpoint
         print(f"plnet train: error: {exc}", file=sys.stderr)
         return 2
     except NonFiniteLossError as exc:
