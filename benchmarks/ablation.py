@@ -5,7 +5,7 @@ synthetic rooms with the pseudo and the exact instances, prints the tables and w
 ``benchmarks/results/ablation_synthetic.{json,md}`` and ``ablation_synthetic_points.png``.
 All options are those of ``plnet ablate --help``. The full CPU budget (~2 h on 2 cores)::
 
-    python benchmarks/ablation.py --steps 1500 --seeds 0 1
+    python benchmarks/ablation.py --steps 800 --seeds 0 1
 
 See docs/experiments.md for the committed runs and their exact commands.
 """

@@ -28,7 +28,7 @@ Outputs (in ``--out``, default ``benchmarks/results``): ``ablation_synthetic.jso
 and ``ablation_synthetic_points.png`` (predicted point clouds of rows b and l beside the ground
 truth, when matplotlib is installed). Example::
 
-    plnet ablate --steps 1500 --seeds 0 1 --out benchmarks/results     # the full CPU budget
+    plnet ablate --steps 800 --seeds 0 1 --out benchmarks/results     # the full CPU budget
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ class AblationBudget:
         device: ``cpu``, ``cuda`` or ``auto``.
     """
 
-    steps: int = 1500
+    steps: int = 800
     height: int = 96
     width: int = 128
     batch_size: int = 4
@@ -277,8 +277,13 @@ def attach_rays(example: dict, K: torch.Tensor) -> dict:
 
 
 def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str, ...] = tuple(ROWS),
-                 progress: bool = True, command: str = "") -> dict:
-    """Train and evaluate every (row, seed); write the JSON, the Markdown table and the figure."""
+                 progress: bool = True, command: str = "", note: str = "") -> dict:
+    """Train and evaluate every (row, seed); write the JSON, the Markdown table and the figure.
+
+    Runs whose folder already holds a finished run of the same config are evaluated, not
+    retrained. ``note`` is stored in the JSON and printed under the Markdown title (e.g. to label a
+    smoke run).
+    """
     unknown = [r for r in rows if r not in ROWS]
     if unknown:
         raise ValueError(f"rows must be among {list(ROWS)}, got {unknown}")
@@ -303,13 +308,14 @@ def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str,
         "rows": results,
         "command": command,
         "budget": dataclasses.asdict(budget),
+        "note": note,
         "relative_change_l_vs_b": {p: relative_change(results, p) for p in PROTOCOLS},
         "seconds": {"total": time.perf_counter() - tic, **seconds},
         "torch_threads": torch.get_num_threads(),
     }
     out.mkdir(parents=True, exist_ok=True)
     (out / "ablation_synthetic.json").write_text(json.dumps(report, indent=2) + "\n")
-    markdown = [f"# Table 3 ablation on the synthetic benchmark\n\nCommand: `{command}`\n",
+    markdown = [f"# Table 3 ablation on the synthetic benchmark\n\n{note}\n\nCommand: `{command}`\n",
                 "Budget: " + ", ".join(f"{k}={v}" for k, v in report["budget"].items()) + "\n"]
     for protocol in PROTOCOLS:
         markdown.append(f"## {protocol} instances\n\n{format_table(results, protocol)}\n")
@@ -338,6 +344,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--test-frames", type=int, default=defaults.test_frames)
     parser.add_argument("--test-images", type=int, default=None, help="evaluate the first N test frames only")
     parser.add_argument("--device", default=defaults.device)
+    parser.add_argument("--note", default="", help="a remark stored with the results (e.g. 'smoke run')")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
 
 
@@ -354,7 +361,7 @@ def main(args: argparse.Namespace) -> int:
         command = shlex.join(["plnet", *sys.argv[1:]])
     else:
         command = shlex.join(["python", *sys.argv])
-    report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress, command)
+    report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress, command, args.note)
     for protocol in PROTOCOLS:
         print(f"\n{protocol} instances\n{format_table(report['rows'], protocol)}")
     print(f"\nwrote {args.out / 'ablation_synthetic.json'} ({report['seconds']['total']:.0f} s)")

@@ -154,7 +154,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 #: the default demo budget (about 5 minutes on 2 CPU cores)
-DEMO_BUDGET = AblationBudget(steps=300, batch_size=4, lr=1e-4, seeds=(0,), train_scenes=4, train_frames=60,
+DEMO_BUDGET = AblationBudget(steps=250, batch_size=4, lr=1e-4, seeds=(0,), train_scenes=4, train_frames=60,
                              test_scenes=2, test_frames=10)
 
 
