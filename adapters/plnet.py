@@ -8,9 +8,12 @@ installation trains the plain baseline:
 hook                           what PLNet does there
 =============================  ==============================================================
 ``plnet_prepare_sample``       prior labels (superpixels -> ``plane_labels``, LSD lines ->
-                               ``line_labels``) from the on-disk cache or computed on the fly,
-                               when ``w_pc > 0`` or ``w_lc > 0``; before augmentation, so flips
-                               move them with the image
+                               ``line_labels``) from the on-disk cache of ``plnet priors``
+                               (cropped/resized like the image) or computed on the fly on the
+                               sample, when ``w_pc > 0`` or ``w_lc > 0``; before augmentation, so
+                               flips move them with the image. Labels computed here are not
+                               written to the cache: they belong to the cropped, resized sample,
+                               the cache to the stored file.
 ``plnet_on_batch``             keysets (N_p 4-point, N_l 3-point sets) sampled on the device
                                with the trainer's generator -> ``batch["plnet_keysets"]``
 ``plnet_make_depth_head``      ``PlanarHead`` (3-channel coefficients, Eq. 6/8) when
@@ -40,17 +43,17 @@ def uses_priors(config) -> bool:
     return bool(config.w_pc) or bool(config.w_lc)
 
 
-def prior_sampler(config, write_cache: bool):
-    """The (per-process, cached) ``PriorMaskSampler`` of a config."""
+def prior_sampler(config):
+    """The (per-process, memoised) read-only ``PriorMaskSampler`` of a config."""
     from plnet_plugin.priors.sampler import PriorMaskSampler
 
-    key = (config.num_plane_sets, config.num_line_sets, config.prior_cache, write_cache)
+    key = (config.num_plane_sets, config.num_line_sets, config.prior_cache)
     if key not in _samplers:
         _samplers[key] = PriorMaskSampler(
             num_plane_sets=config.num_plane_sets,
             num_line_sets=config.num_line_sets,
             cache=config.prior_cache,
-            write_cache=write_cache,
+            write_cache=False,
         )
     return _samplers[key]
 
@@ -59,10 +62,7 @@ def prior_sampler(config, write_cache: bool):
 def plnet_prepare_sample(sample, config):
     if not uses_priors(config) or ("plane_labels" in sample and "line_labels" in sample):
         return
-    try:
-        prior_sampler(config, write_cache=config.prior_cache)(sample)
-    except OSError:  # the dataset folder is read-only: compute without caching
-        prior_sampler(config, write_cache=False)(sample)
+    prior_sampler(config)(sample)
 
 
 @hookimpl
@@ -72,7 +72,7 @@ def plnet_on_batch(batch, config, generator):
     missing = [k for k in ("plane_labels", "line_labels") if k not in batch]
     if missing:
         raise ValueError(f"the PLNet adapter needs batch {missing}; the dataset must call the prepare hook")
-    batch[KEYSETS] = prior_sampler(config, write_cache=False).keysets(
+    batch[KEYSETS] = prior_sampler(config).keysets(
         batch["plane_labels"], batch["line_labels"], generator=generator
     )
 

@@ -2,8 +2,8 @@
 
 Both runs train the same ResNet-18 depth + pose networks on the same batches. The PLNet step adds
 what the adapter adds through the hooks: the planar head, L_cos, keyset sampling on the device
-(N_p 512, N_l 128) and L_pc + L_lc; the prior label maps come from the on-disk cache (filled once
-before timing), as in a normal PLNet run. Compared variants:
+(N_p 512, N_l 128) and L_pc + L_lc; the prior label maps come from the on-disk cache, filled once
+before timing as ``plnet priors`` does, as in a normal PLNet run. Compared variants:
 
 - ``baseline``: ``--method baseline`` (disparity head, L_ds, Monodepth2's per-pixel min with
   auto-masking, which costs two extra SSIM evaluations);
@@ -34,6 +34,7 @@ import torch
 
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.trainer import Trainer
+from plnet_plugin.priors.cache import find_images, load_or_compute_priors
 
 VARIANTS = {
     "baseline": {"method": "baseline"},
@@ -70,16 +71,15 @@ def main() -> None:
 
     trainers = {name: make_trainer(data, tmp / name, args.batch_size, args.height, args.width, **flags)
                 for name, flags in VARIANTS.items()}
-    # PLNet's batches carry the prior labels (its prepare hook reads -- or on this first pass fills --
-    # the cache); the other variants get the same samples without them.
+    # fill the prior cache as `plnet priors` does; PLNet's prepare hook then reads it, and the other
+    # variants get the same samples without the label maps.
     tic = time.perf_counter()
-    loader = trainers["plnet"].make_loader(0, 0)
-    batches = [b for _, b in zip(range(args.warmup + args.steps), loader)]
+    for image in find_images(data / "train"):
+        load_or_compute_priors(image, write=True)
     fill_seconds = time.perf_counter() - tic
     tic = time.perf_counter()
     cached = [b for _, b in zip(range(args.warmup + args.steps), trainers["plnet"].make_loader(0, 0))]
     cached_seconds = time.perf_counter() - tic
-    assert all(torch.equal(a["plane_labels"], b["plane_labels"]) for a, b in zip(batches, cached))
     times: dict[str, list[float]] = {name: [] for name in VARIANTS}
     cpu: dict[str, list[float]] = {name: [] for name in VARIANTS}
     for i, batch in enumerate(cached):
@@ -119,15 +119,17 @@ def main() -> None:
         print(f"{r['variant']:<14}{r['median_step_s']:>8.3f}{r['min_step_s']:>8.3f}{r['median_cpu_s']:>8.3f}"
               f"{r['ratio_vs_baseline']:>11.3f}{r['ratio_vs_baseline_sum']:>12.3f}"
               f"{r['cpu_ratio_vs_baseline']:>10.3f}{r['cpu_ratio_vs_baseline_sum']:>11.3f}{r['images_per_s']:>8.2f}")
-    print(f"loading {len(batches)} PLNet batches: {fill_seconds:.1f} s computing+caching priors, "
-          f"{cached_seconds:.1f} s from the cache")
+    print(f"prior cache of {len(find_images(data / 'train'))} images filled in {fill_seconds:.1f} s; "
+          f"{len(cached)} PLNet batches loaded with cached priors in {cached_seconds:.1f} s")
     result = {
         "batch_size": args.batch_size, "resolution": [args.height, args.width], "steps": args.steps,
         "warmup": args.warmup, "torch_threads": torch.get_num_threads(),
         "omp_num_threads": os.environ.get("OMP_NUM_THREADS"), "cpu_count": os.cpu_count(),
         "cpu": platform.machine(), "torch": torch.__version__,
         "note": "measured on a shared machine; other processes compete for the CPU cores",
-        "prior_loading_s": {"compute_and_cache": fill_seconds, "from_cache": cached_seconds, "batches": len(batches)},
+        "prior_cache_fill_s": fill_seconds,
+        "plnet_batches_from_cache_s": cached_seconds,
+        "batches": len(cached),
         "results": rows,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
