@@ -162,10 +162,15 @@ def train_run(config) -> Path:
 
 
 def test_dataset(data: Path, budget: AblationBudget):
-    """The held-out synthetic test split at the budget's resolution (frames=1)."""
+    """The held-out synthetic test split at the budget's resolution (frames=1), ordered by frame
+    number and then room, so that the first images (the figures, ``test_images``) span the rooms."""
+    from torch.utils.data import Subset
+
     from plnet_plugin.data.sequence import SyntheticIndoor
 
-    return SyntheticIndoor(data, "test", height=budget.height, width=budget.width, frames=1)
+    dataset = SyntheticIndoor(data, "test", height=budget.height, width=budget.width, frames=1)
+    order = sorted(range(len(dataset)), key=lambda i: dataset.target(i)[::-1])
+    return Subset(dataset, order)
 
 
 def evaluate_checkpoint(checkpoint: Path, data: Path, budget: AblationBudget, progress: bool = True,
