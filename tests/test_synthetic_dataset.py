@@ -70,6 +70,18 @@ def test_complete_scenes_are_kept_unless_overwrite(tmp_path):
     assert (directory / "rgb" / "000000.png").stat().st_mtime_ns >= stamp
 
 
+def test_rerender_drops_stale_prior_cache(tmp_path):
+    kwargs = {"scenes": 1, "frames": 2, "height": 12, "width": 16, "seed": 0, "progress": False}
+    (directory,) = write_synthetic_dataset(tmp_path, "train", **kwargs)
+    stale = directory / "priors" / "000000_seg.png"
+    stale.parent.mkdir()
+    stale.write_bytes(b"labels of the previous images")
+    write_synthetic_dataset(tmp_path, "train", **kwargs)  # complete scene: nothing re-rendered
+    assert stale.exists()
+    write_synthetic_dataset(tmp_path, "train", **kwargs, overwrite=True)
+    assert not stale.exists()
+
+
 def test_writer_rejects_bad_arguments(tmp_path):
     with pytest.raises(ValueError, match="split"):
         write_synthetic_dataset(tmp_path, "val", scenes=1, frames=1, progress=False)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -148,6 +149,8 @@ def write_scene(directory: Path, meta: dict, on_frame: Callable[[int], object] |
         (directory / sub).mkdir(parents=True, exist_ok=True)
     marker = directory / "scene.json"
     marker.unlink(missing_ok=True)
+    # prior label maps cached from a previous render describe other images
+    shutil.rmtree(directory / "priors", ignore_errors=True)
     frames, height, width = meta["frames"], meta["height"], meta["width"]
     scene = SyntheticScene(meta["seed"], height, width, frames, noise_std=meta["noise_std"])
     K = scene.K
