@@ -86,3 +86,19 @@ def test_cached_labels_follow_the_readers_crop(tmp_path):
     assert np.all(plane[:, :63] == 0) and np.all(plane[:, 64:] == 7)
     uncropped, _ = pp.PriorMaskSampler().labels(image, image_path)
     assert not np.array_equal(uncropped, plane)
+
+
+def test_written_cache_describes_the_stored_file(tmp_path):
+    import cv2
+
+    image_path = tmp_path / "scene" / "rgb" / "000000.png"
+    image_path.parent.mkdir(parents=True)
+    stored = room_picture(96, 128)
+    cv2.imwrite(str(image_path), cv2.cvtColor(stored, cv2.COLOR_RGB2BGR))
+    small = cv2.resize(stored, (64, 48), interpolation=cv2.INTER_AREA)
+    plane, _ = pp.PriorMaskSampler(write_cache=True).labels(small, image_path)
+    seg, _ = prior_cache_paths(image_path)
+    from plnet_plugin.priors.cache import read_label_png
+
+    assert read_label_png(seg).shape == (96, 128)  # the file's resolution, not the sample's
+    assert plane.shape == (48, 64)

@@ -13,6 +13,7 @@ from plnet_plugin.priors.cache import (
     compute_priors,
     prior_cache_paths,
     read_cached_priors,
+    read_rgb,
     write_label_png,
 )
 from plnet_plugin.sampling import sample_point_sets
@@ -66,7 +67,8 @@ class PriorMaskSampler:
         num_plane_sets: 4-point sets per image, N_p (default 512).
         num_line_sets: 3-point sets per image, N_l (default 128).
         cache: read cached label maps when present (default True).
-        write_cache: write computed maps to the cache (default False: a dataset may be read-only).
+        write_cache: compute missing maps on the stored image file (at its resolution) and write
+            them to the cache (default False: a dataset may be read-only).
         **prior_params: fields of :class:`~plnet_plugin.priors.cache.PriorConfig` used when
             computing labels (e.g. ``k=125``, ``min_length_ratio=0.1``).
 
@@ -112,12 +114,14 @@ class PriorMaskSampler:
             cached = read_cached_priors(*prior_cache_paths(image_path))
             if cached is not None:
                 return tuple(resize_labels(labels, height, width, crop_box) for labels in cached)
-        plane, line = compute_priors(rgb_uint8, **self.prior_params)
         if image_path is not None and self.write_cache:
+            # the cache describes the stored file: compute there, then crop and resize like the image
+            plane, line = compute_priors(read_rgb(image_path), **self.prior_params)
             seg_path, line_path = prior_cache_paths(image_path)
             write_label_png(seg_path, plane)
             write_label_png(line_path, line)
-        return plane, line
+            return resize_labels(plane, height, width, crop_box), resize_labels(line, height, width, crop_box)
+        return compute_priors(rgb_uint8, **self.prior_params)
 
     def __call__(self, sample: dict) -> dict:
         """Add ``plane_labels`` and ``line_labels`` to a sample dict (see docs/architecture.md)."""
