@@ -11,7 +11,7 @@ torch.Size([1, 3, 24, 32])
 
 from __future__ import annotations
 
-import importlib
+from plnet_plugin.lazy import lazy_exports
 
 __version__ = "0.1.0"
 
@@ -53,15 +53,4 @@ _EXPORTS: dict[str, str] = {
 __all__ = sorted(_EXPORTS) + ["__version__"]
 
 
-def __getattr__(name: str):
-    try:
-        module_name = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'plnet_plugin' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module_name), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

@@ -6,7 +6,7 @@ import the readers and vice versa.
 
 from __future__ import annotations
 
-import importlib
+from plnet_plugin.lazy import lazy_exports
 
 _EXPORTS: dict[str, str] = {
     "SyntheticScene": "plnet_plugin.data.synthetic",
@@ -26,15 +26,4 @@ _EXPORTS: dict[str, str] = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    try:
-        module_name = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'plnet_plugin.data' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module_name), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import torch
-from torch import nn
-
-from plnet_plugin.losses.point_sets import Keysets, point_set_loss
+from plnet_plugin.losses.point_sets import Keysets, PointSetLoss, point_set_loss
 
 
 def triangle_area2(sets: torch.Tensor) -> torch.Tensor:
@@ -50,7 +48,7 @@ def line_consistency(
     return point_set_loss(points, labels, triangle_area2, 3, num_sets, normalize, generator, keysets)
 
 
-class LineConsistency(nn.Module):
+class LineConsistency(PointSetLoss):
     """Module form of :func:`line_consistency` (L_lc, Eq. 10).
 
     Args:
@@ -64,16 +62,5 @@ class LineConsistency(nn.Module):
         True
     """
 
-    def __init__(self, num_sets: int = 128, normalize: bool = True) -> None:
-        super().__init__()
-        self.num_sets = num_sets
-        self.normalize = normalize
-
-    def forward(
-        self,
-        points: torch.Tensor,
-        labels: torch.Tensor | None = None,
-        generator: torch.Generator | None = None,
-        keysets: Keysets | None = None,
-    ) -> torch.Tensor:
-        return line_consistency(points, labels, self.num_sets, self.normalize, generator, keysets)
+    function = staticmethod(line_consistency)
+    default_num_sets = 128

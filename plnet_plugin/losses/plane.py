@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import torch
-from torch import nn
-
-from plnet_plugin.losses.point_sets import Keysets, point_set_loss
+from plnet_plugin.losses.point_sets import Keysets, PointSetLoss, point_set_loss
 
 
 def tetrahedron_volume6(sets: torch.Tensor) -> torch.Tensor:
@@ -52,7 +50,7 @@ def plane_consistency(
     return point_set_loss(points, labels, tetrahedron_volume6, 4, num_sets, normalize, generator, keysets)
 
 
-class PlaneConsistency(nn.Module):
+class PlaneConsistency(PointSetLoss):
     """Module form of :func:`plane_consistency` (L_pc, Eq. 9).
 
     Args:
@@ -67,16 +65,5 @@ class PlaneConsistency(nn.Module):
         (True, torch.Size([2, 3, 8, 8]))
     """
 
-    def __init__(self, num_sets: int = 512, normalize: bool = True) -> None:
-        super().__init__()
-        self.num_sets = num_sets
-        self.normalize = normalize
-
-    def forward(
-        self,
-        points: torch.Tensor,
-        labels: torch.Tensor | None = None,
-        generator: torch.Generator | None = None,
-        keysets: Keysets | None = None,
-    ) -> torch.Tensor:
-        return plane_consistency(points, labels, self.num_sets, self.normalize, generator, keysets)
+    function = staticmethod(plane_consistency)
+    default_num_sets = 512

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import torch
+from torch import nn
 
 from plnet_plugin.sampling import sample_point_sets
 from plnet_plugin.validation import check_finite, check_labels, check_same_grid, check_tensor
@@ -64,3 +65,30 @@ def point_set_loss(
     values = residual(gather_sets(points, idx))
     weights = valid.to(values.dtype).unsqueeze(1)
     return (values * weights).sum() / (weights.sum() * values.shape[1]).clamp_min(1.0)
+
+
+class PointSetLoss(nn.Module):
+    """Base of the module forms of the keyset losses: stores ``num_sets`` and ``normalize``.
+
+    Subclasses set ``function`` (the functional form) and ``default_num_sets``.
+    """
+
+    function: Callable[..., torch.Tensor]
+    default_num_sets: int
+
+    def __init__(self, num_sets: int | None = None, normalize: bool = True) -> None:
+        super().__init__()
+        self.num_sets = self.default_num_sets if num_sets is None else int(num_sets)
+        self.normalize = normalize
+
+    def forward(
+        self,
+        points: torch.Tensor,
+        labels: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+        keysets: Keysets | None = None,
+    ) -> torch.Tensor:
+        return type(self).function(points, labels, self.num_sets, self.normalize, generator, keysets)
+
+    def extra_repr(self) -> str:
+        return f"num_sets={self.num_sets}, normalize={self.normalize}"
