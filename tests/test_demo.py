@@ -44,5 +44,5 @@ def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capsys):
         assert (out / "figures").samefile(type(out)(figure).parent) and type(out)(figure).stat().st_size > 1000
     checkpoint = out / "runs" / "plnet" / "checkpoints" / "last.pt"
     before = checkpoint.stat().st_mtime_ns
-    assert cli.main(["demo", "--out", str(out), *TINY]) == 0
+    assert cli.main(["demo", "--out", str(out), *TINY[:-1]]) == 0  # progress bars on this time
     assert checkpoint.stat().st_mtime_ns == before  # same config: the finished run is reused, not retrained

@@ -69,6 +69,8 @@ ROW_LABELS: dict[str, str] = {
 }
 
 PROTOCOLS = ("pseudo", "exact")
+#: TrainConfig fields that do not change what a run computes (ignored when reusing a finished run)
+DISPLAY_FIELDS = ("progress", "log_every", "tensorboard")
 #: metric columns of a result row, in Table 3's order
 METRICS = ("abs_rel", "rmse", "a1", "plane_avg_dev", "plane_ratio", "line_avg_dev", "line_ratio")
 HEADERS = ("rel", "rms", "δ<1.25", "plane Avg Dev", "R_plane", "line Avg Dev", "R_line")
@@ -154,10 +156,11 @@ def train_run(config) -> Path:
     out = Path(config.out)
     checkpoint = out / "checkpoints" / "last.pt"
     done = out / "done.json"
-    if done.is_file() and checkpoint.is_file() and json.loads(done.read_text()) == config.to_dict():
+    identity = {k: v for k, v in config.to_dict().items() if k not in DISPLAY_FIELDS}
+    if done.is_file() and checkpoint.is_file() and json.loads(done.read_text()) == identity:
         return checkpoint
     Trainer(config).train()
-    done.write_text(json.dumps(config.to_dict(), indent=1) + "\n")
+    done.write_text(json.dumps(identity, indent=1) + "\n")
     return checkpoint
 
 
