@@ -11,8 +11,9 @@
    ``OUT/figures/demo_structure.png`` (plane / line deviation maps on exact instances) and
    ``OUT/figures/demo_points.png`` (point clouds, with matplotlib).
 
-Defaults take about 5 minutes on 2 CPU cores (see ``docs/experiments.md``); progress bars show
-every stage. A second call reuses the data and finished runs in ``OUT``. Example::
+The default budget costs ~7.6 min of single-core CPU time (measured: 877 s wall with one thread
+on a loaded shared machine; see ``docs/experiments.md``); progress bars show every stage. A second
+call reuses the data and finished runs in ``OUT``. Example::
 
     plnet demo --out plnet_demo
     plnet demo --steps 2 --train-frames 12 --test-frames 2     # smoke test, seconds
@@ -153,7 +154,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
 
 
-#: the default demo budget (about 5 minutes on 2 CPU cores)
+#: the default demo budget (~7.6 min of single-core CPU time, see docs/experiments.md)
 DEMO_BUDGET = AblationBudget(steps=250, batch_size=4, lr=1e-4, seeds=(0,), train_scenes=4, train_frames=60,
                              test_scenes=2, test_frames=10)
 
