@@ -7,7 +7,7 @@ import pytest
 
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.evaluation import ablation
-from plnet_plugin.evaluation.ablation import AblationBudget, ROWS, format_table, relative_change, train_config
+from plnet_plugin.evaluation.ablation import ROWS, AblationBudget, format_table, relative_change, train_config
 
 #: Table 3: row -> (head, smoothness, L_pc on, L_lc on)
 TABLE3 = {
