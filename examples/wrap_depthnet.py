@@ -79,7 +79,7 @@ class MyDepthNet(nn.Module):
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description="PlanarHead on an existing depth network")
     parser.add_argument("--steps", type=int, default=30)
-    parser.add_argument("--height", type=int, default=96)
+    parser.add_argument("--height", type=int, default=96, help="a multiple of 32 (five stride-2 stages)")
     parser.add_argument("--width", type=int, default=128)
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args(argv)

@@ -10,7 +10,8 @@ def test_wrapped_network_trains_with_priors():
     spec = importlib.util.spec_from_file_location("wrap_depthnet", EXAMPLE)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    history = module.main(["--steps", "10", "--height", "64", "--width", "64"])["history"]
-    assert len(history) == 10
-    assert history[-1]["data"] < 0.8 * history[0]["data"]
+    history = module.main(["--steps", "12", "--height", "64", "--width", "64"])["history"]
+    assert len(history) == 12
+    assert history[-1]["loss"] < 0.9 * history[0]["loss"]
+    assert history[-1]["L_cos"] < history[0]["L_cos"]
     assert all(row["L_pc"] > 0 and row["L_lc"] > 0 for row in history)  # the priors are active
