@@ -49,30 +49,27 @@ def instance_index(labels: torch.Tensor, max_ids: int = 1024) -> tuple[torch.Ten
 
 
 def _sort_by_id(labels: torch.Tensor, max_ids: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """Stable sort order (B, N) of pixels by id and counts (B, num_ids) from one sort.
+    """Stable sort order (B, N) of pixels by id and counts (B, num_ids).
 
     On the CPU, ids below 2^16 are sorted by NumPy's stable sort, a radix sort in O(N) for 16-bit
     keys (about 7x faster than ``torch.sort`` on a batch of 12 images at 288x384); elsewhere
-    ``torch.sort``. Counts come from binary searches in the sorted ids. ``num_ids`` is
-    ``max_ids`` when given, else the largest id + 1.
+    ``torch.argsort``. Counts are one ``bincount`` over the batch. ``num_ids`` is ``max_ids`` when
+    given, else the largest id + 1.
     """
-    flat = labels.flatten(1)
-    low, high = (int(flat.min()), int(flat.max())) if flat.numel() else (0, 0)
+    flat = labels.flatten(1).long()
+    low, high = (int(v) for v in torch.aminmax(flat)) if flat.numel() else (0, 0)
     if low < 0:
         raise ValueError(f"labels must be non-negative instance ids (0 = none), got {low}")
     if max_ids is not None and high >= max_ids:
         raise ValueError(f"labels must lie below max_ids={max_ids}, got {high}")
     if flat.device.type == "cpu" and high < 2**16:
-        keys = flat.numpy().astype(np.uint16)
-        order_np = np.argsort(keys, axis=1, kind="stable")
-        ids = torch.from_numpy(np.take_along_axis(keys, order_np, axis=1).astype(np.int32))
-        order = torch.from_numpy(order_np)
+        order = torch.from_numpy(np.argsort(flat.numpy().astype(np.uint16), axis=1, kind="stable"))
     else:
-        ids, order = torch.sort(flat.int(), dim=1, stable=True)
+        order = torch.argsort(flat, dim=1, stable=True)
     num_ids = high + 1 if max_ids is None else max_ids
-    bounds = torch.arange(num_ids + 1, device=labels.device, dtype=torch.int32).expand(ids.shape[0], -1)
-    edges = torch.searchsorted(ids, bounds.contiguous())
-    return order, (edges[:, 1:] - edges[:, :-1]).long()
+    offsets = torch.arange(flat.shape[0], device=flat.device).unsqueeze(1) * num_ids
+    counts = torch.bincount((flat + offsets).flatten(), minlength=flat.shape[0] * num_ids)
+    return order, counts.view(flat.shape[0], num_ids)
 
 
 def allocate_sets(counts: torch.Tensor, num_sets: int) -> torch.Tensor:
