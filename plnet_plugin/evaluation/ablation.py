@@ -335,13 +335,9 @@ def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str,
     return report
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    defaults = AblationBudget()
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/results"), help="where the results go")
-    parser.add_argument("--work", type=Path, default=Path("runs/ablation"), help="data and run folders")
-    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), help="Table 3 rows to run")
+def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudget) -> None:
+    """The flags of a training budget shared by ``plnet ablate`` and ``plnet demo``."""
     parser.add_argument("--steps", type=int, default=defaults.steps, help="optimiser steps per run")
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(defaults.seeds), help="training seeds")
     parser.add_argument("--height", type=int, default=defaults.height)
     parser.add_argument("--width", type=int, default=defaults.width)
     parser.add_argument("--batch-size", type=int, default=defaults.batch_size)
@@ -350,10 +346,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--train-frames", type=int, default=defaults.train_frames)
     parser.add_argument("--test-scenes", type=int, default=defaults.test_scenes)
     parser.add_argument("--test-frames", type=int, default=defaults.test_frames)
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    defaults = AblationBudget()
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results"), help="where the results go")
+    parser.add_argument("--work", type=Path, default=Path("runs/ablation"), help="data and run folders")
+    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), help="Table 3 rows to run")
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(defaults.seeds), help="training seeds")
+    add_budget_arguments(parser, defaults)
     parser.add_argument("--test-images", type=int, default=None, help="evaluate the first N test frames only")
     parser.add_argument("--device", default=defaults.device)
     parser.add_argument("--note", default="", help="a remark stored with the results (e.g. 'smoke run')")
-    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
 
 
 def main(args: argparse.Namespace) -> int:

@@ -33,6 +33,7 @@ import numpy as np
 
 from plnet_plugin.evaluation.ablation import (
     AblationBudget,
+    add_budget_arguments,
     attach_rays,
     evaluate_checkpoint,
     point_cloud_figure,
@@ -140,18 +141,9 @@ def run_demo(budget: AblationBudget, out: Path, progress: bool = True, examples:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = DEMO_BUDGET
     parser.add_argument("--out", type=Path, default=Path("plnet_demo"), help="output folder (default plnet_demo)")
-    parser.add_argument("--steps", type=int, default=defaults.steps, help="training steps per method")
-    parser.add_argument("--height", type=int, default=defaults.height)
-    parser.add_argument("--width", type=int, default=defaults.width)
-    parser.add_argument("--batch-size", type=int, default=defaults.batch_size)
-    parser.add_argument("--lr", type=float, default=defaults.lr)
-    parser.add_argument("--train-scenes", type=int, default=defaults.train_scenes)
-    parser.add_argument("--train-frames", type=int, default=defaults.train_frames)
-    parser.add_argument("--test-scenes", type=int, default=defaults.test_scenes)
-    parser.add_argument("--test-frames", type=int, default=defaults.test_frames)
+    add_budget_arguments(parser, defaults)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="auto", help="cpu, cuda or auto")
-    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
 
 
 #: the default demo budget (~7.6 min of single-core CPU time, see docs/experiments.md)
