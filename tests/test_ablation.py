@@ -39,8 +39,11 @@ def test_rows_are_table3_through_the_trainer_config(tmp_path):
         if smoothness == "planar":
             assert cfg.w_smooth == plnet.w_smooth == 0.2
     full = train_config(ROWS["l"], 0, budget, tmp_path, tmp_path / "l", progress=False)
-    for name in ("head", "smoothness", "w_smooth", "w_pc", "w_lc", "photometric", "modulation"):
+    for name in ("head", "smoothness", "w_smooth", "w_pc", "w_lc", "photometric", "modulation", "pose"):
         assert getattr(full, name) == getattr(plnet, name), name  # row (l) is the PLNet preset
+    control = AblationBudget(steps=7, seeds=(3,), pose="gt", frame_step=3)
+    cfg = train_config(ROWS["b"], 3, control, tmp_path, tmp_path / "gt", progress=False)
+    assert (cfg.pose, cfg.frame_step) == ("gt", 3)
 
 
 def _row(row, seed, protocol, value):
@@ -63,6 +66,8 @@ def test_budget_rejects_bad_values():
         AblationBudget(height=100)
     with pytest.raises(ValueError, match="seeds"):
         AblationBudget(seeds=())
+    with pytest.raises(ValueError, match="pose"):
+        AblationBudget(pose="imu")
     with pytest.raises(ValueError, match="rows"):
         ablation.run_ablation(AblationBudget(), None, None, rows=("z",))
 
@@ -70,20 +75,24 @@ def test_budget_rejects_bad_values():
 @pytest.mark.slow
 def test_one_step_ablation_writes_the_issue_schema(tmp_path):
     budget = AblationBudget(steps=1, height=64, width=96, batch_size=2, seeds=(0,), train_scenes=1,
-                            train_frames=13, test_scenes=1, test_frames=2, device="cpu")
+                            train_frames=13, test_scenes=1, test_frames=2, pose="gt", device="cpu")
     report = ablation.run_ablation(budget, tmp_path / "results", tmp_path / "work", rows=("b", "l"),
                                    progress=False, command="pytest")
     saved = json.loads((tmp_path / "results" / "ablation_synthetic.json").read_text())
     assert saved["command"] == "pytest" and saved["budget"]["steps"] == 1
-    assert {(r["row"], r["protocol"]) for r in saved["rows"]} == {(r, p) for r in "bl" for p in ("pseudo", "exact")}
+    rows = ("const", "b", "l")
+    assert {(r["row"], r["protocol"]) for r in saved["rows"]} == {(r, p) for r in rows for p in ("pseudo", "exact")}
     for row in saved["rows"]:
         assert set(ablation.METRICS) | {"row", "seed", "protocol"} <= set(row)
-        assert row["seed"] == 0
+        assert row["seed"] == (None if row["row"] == "const" else 0)
         assert 0 < row["abs_rel"] < 10 and 0 <= row["a1"] <= 1
     exact = {r["row"]: r for r in saved["rows"] if r["protocol"] == "exact"}
     pseudo = {r["row"]: r for r in saved["rows"] if r["protocol"] == "pseudo"}
     assert exact["b"]["abs_rel"] == pseudo["b"]["abs_rel"]  # the protocols differ only in instances
     assert math.isfinite(exact["l"]["plane_ratio"])
+    # constant depth puts every pixel on the plane Z = c: perfectly flat, whatever the room
+    assert exact["const"]["plane_avg_dev"] < 1e-6 and exact["const"]["plane_ratio"] < 1e-6
+    assert exact["const"]["abs_rel"] > 0.05
     markdown = (tmp_path / "results" / "ablation_synthetic.md").read_text()
-    assert "## exact instances" in markdown and "| (l) |" in markdown
+    assert "## exact instances" in markdown and "| (l) |" in markdown and "| (const) |" in markdown
     assert report["rows"] == saved["rows"]

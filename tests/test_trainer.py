@@ -203,3 +203,30 @@ def test_worker_processes_do_not_change_the_run(tmp_path, video):
         runs.append(weights(trainer.model))
     for key, value in runs[0].items():
         assert torch.equal(value, runs[1][key]), key
+
+
+def test_ground_truth_pose_replaces_the_pose_net_and_warps_the_target_back(tmp_path):
+    """pose='gt': no pose net; the motion is P_f^-1 P_0 of the rendered cameras, including flipped
+    samples, so warping a source with the true depth reproduces the target far better than no motion."""
+    from plnet_plugin.baseline.photometric import photometric_error
+    from plnet_plugin.baseline.view_synthesis import warp_source
+    from plnet_plugin.data.synthetic.writer import write_synthetic_dataset
+
+    write_synthetic_dataset(tmp_path / "synth", "train", scenes=1, frames=12, height=64, width=96, progress=False)
+    cfg = tiny_config(tmp_path, tmp_path / "synth", width=96, frame_step=3, batch_size=6, pose="gt")
+    trainer = Trainer(cfg)
+    assert trainer.model.pose is None
+    batch = trainer.to_device(next(iter(trainer.make_loader(0, 0))))
+    assert batch["flipped"].any() and not batch["flipped"].all()  # both kinds of sample are checked
+    total, _, outputs = trainer.compute_losses(batch)
+    assert torch.isfinite(total)
+    poses, K = outputs[0]["poses"], batch["K"]
+    target, depth = batch["color"][:, 0], batch["depth_gt"]
+    for f in range(poses.shape[1]):
+        source = batch["color"][:, f + 1]
+        warped, _ = warp_source(source, depth, poses[:, f], K)
+        moved = photometric_error(warped, target).mean(dim=(1, 2, 3))
+        still = photometric_error(source, target).mean(dim=(1, 2, 3))
+        assert (moved < 0.6 * still).all(), (moved, still)
+    with pytest.raises(ValueError, match="pose='gt'"):
+        TrainConfig(dataset="nyu", pose="gt").resolve()

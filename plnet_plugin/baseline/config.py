@@ -28,6 +28,7 @@ DATASETS = ("synthetic", "nyu", "folder")
 HEADS = ("disparity", "planar")
 SMOOTHNESS = ("none", "disparity", "planar")
 PHOTOMETRIC = ("sum", "min")
+POSE_SOURCES = ("net", "gt")
 
 #: what ``--method`` sets for the fields left ``None``
 METHOD_PRESETS: dict[str, dict[str, Any]] = {
@@ -77,6 +78,9 @@ class TrainConfig:
     min_depth: float = _opt(0.1, "disparity head range, metres")
     max_depth: float = _opt(10.0, "disparity head range, metres")
     modulation: bool = _opt(True, "planar head: angle-halving modulation (Eq. 8)")
+    pose: str = _opt("net", "camera motion for view synthesis: the pose network, or the data's ground-truth "
+                            "poses (synthetic data; a control that isolates the depth terms, metric depth)",
+                     POSE_SOURCES)
     # losses
     photometric: str | None = _opt(None, "sum over frames (PLNet) or per-pixel min + auto-mask (Monodepth2)", PHOTOMETRIC)
     alpha: float = _opt(0.85, "SSIM weight in the photometric error")
@@ -153,6 +157,9 @@ class TrainConfig:
             value = getattr(self, name)
             if value is not None and value < 0:
                 raise ValueError(f"{name} must be >= 0, got {value}")
+        if self.pose == "gt" and self.dataset != "synthetic":
+            raise ValueError(f"pose='gt' needs ground-truth camera poses, which only dataset='synthetic' has "
+                             f"(got dataset={self.dataset!r})")
         if self.num_workers < 0:
             raise ValueError(f"num_workers must be >= 0, got {self.num_workers}")
 

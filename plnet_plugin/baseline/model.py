@@ -77,6 +77,9 @@ class DepthModel(nn.Module):
 class SfMModel(nn.Module):
     """Depth and pose networks trained together; ``forward`` runs both (one call, for DDP).
 
+    With ``pose=None`` (``TrainConfig.pose == "gt"``: the data's ground-truth motion is used)
+    only the depth network runs and ``forward`` returns ``(depth_outputs, None)``.
+
     Shapes:
         ``forward(color_aug (B,F,3,H,W), K (B,3,3), offsets (F-1,) ints)`` returns
         ``(depth_outputs, poses)``: ``depth_outputs`` as :class:`DepthModel`, on frame 0;
@@ -86,14 +89,14 @@ class SfMModel(nn.Module):
         come from one pose-net call on the pair (0, o) in temporal order.
     """
 
-    def __init__(self, depth: DepthModel, pose: PoseNet):
+    def __init__(self, depth: DepthModel, pose: PoseNet | None):
         super().__init__()
         self.depth = depth
         self.pose = pose
 
     def forward(
         self, color_aug: torch.Tensor, K: torch.Tensor, offsets: Sequence[int]
-    ) -> tuple[dict[int, dict[str, torch.Tensor]], torch.Tensor]:
+    ) -> tuple[dict[int, dict[str, torch.Tensor]], torch.Tensor | None]:
         offsets = [int(o) for o in offsets]
         if color_aug.ndim != 5 or color_aug.shape[1] != len(offsets) + 1:
             raise ValueError(
@@ -101,6 +104,8 @@ class SfMModel(nn.Module):
                 f"got {tuple(color_aug.shape)}"
             )
         outputs = self.depth(color_aug[:, 0], K)
+        if self.pose is None:
+            return outputs, None
         frame = {0: color_aug[:, 0], **{o: color_aug[:, i + 1] for i, o in enumerate(offsets)}}
         poses: dict[int, torch.Tensor] = {}
         for o in sorted(offsets, key=abs):
@@ -145,5 +150,7 @@ def build_depth_model(config, pm, pretrained: bool = True) -> DepthModel:
 
 
 def build_sfm_model(config, pm) -> SfMModel:
-    """Depth model (see :func:`build_depth_model`) and pose net for a resolved ``TrainConfig``."""
-    return SfMModel(build_depth_model(config, pm), PoseNet(config.num_layers, config.pretrained))
+    """Depth model (see :func:`build_depth_model`) and pose net for a resolved ``TrainConfig``
+    (no pose net when ``config.pose == "gt"``)."""
+    pose = PoseNet(config.num_layers, config.pretrained) if config.pose == "net" else None
+    return SfMModel(build_depth_model(config, pm), pose)

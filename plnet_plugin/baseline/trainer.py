@@ -2,7 +2,7 @@
 
 One step (see :mod:`plnet_plugin.baseline.hookspec` for the hooks): the batch goes to the device
 (``plnet_on_batch``), the depth net sees the colour-jittered target frame and the pose net the
-jittered frame pairs; for every scale the depth (upsampled to the input resolution) warps the
+jittered frame pairs (``pose="gt"``: no pose net, the sample's ground-truth motion); for every scale the depth (upsampled to the input resolution) warps the
 un-jittered source frames into the target view (``plnet_after_geometry``), and the photometric,
 smoothness and extra loss hooks return named weighted terms; the total is their sum averaged over
 scales. A non-finite total skips the optimiser step (with a warning and a counter) and
@@ -50,11 +50,12 @@ from plnet_plugin.baseline.plugins import (
     make_plugin_manager,
     plugin_names,
 )
-from plnet_plugin.baseline.view_synthesis import warp_source
+from plnet_plugin.baseline.view_synthesis import relative_motion, warp_source
 from plnet_plugin.geometry import pixel_rays
 
 #: config fields that change the network or the meaning of its weights; a resume must match them
-ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frames", "modulation", "min_depth", "max_depth")
+ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frames", "modulation", "min_depth", "max_depth",
+                       "pose")
 
 
 class NonFiniteLossError(RuntimeError):
@@ -338,7 +339,11 @@ class Trainer:
             heads, poses = self.ddp_model(color_aug, K, offsets)
         if cfg.amp:
             heads = {s: {k: v.float() for k, v in h.items()} for s, h in heads.items()}
-            poses = poses.float()
+        if poses is None:
+            if "pose_gt" not in batch:
+                raise ValueError("pose='gt' needs 'pose_gt' in the batch (camera-to-world, one per frame)")
+            poses = relative_motion(batch["pose_gt"].float())
+        poses = poses.float()
         B, S = color.shape[0], color.shape[1] - 1
         H, W = color.shape[-2:]
         target, sources = color[:, 0], color[:, 1:]

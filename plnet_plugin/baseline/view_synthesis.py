@@ -71,6 +71,21 @@ def compose(T_ab: torch.Tensor, T_bc: torch.Tensor) -> torch.Tensor:
     return T_bc @ T_ab
 
 
+def relative_motion(cam_to_world: torch.Tensor) -> torch.Tensor:
+    """Target-to-source transforms T_{0->f} = P_f^-1 P_0 of camera-to-world poses (B, F, 4, 4),
+    frame 0 the target; returns (B, F-1, 4, 4), the layout :class:`SfMModel` predicts.
+
+    Example:
+        >>> P = torch.eye(4).repeat(1, 2, 1, 1)
+        >>> P[0, 1, 0, 3] = 0.5  # the source camera sits 0.5 to the right of the target
+        >>> relative_motion(P)[0, 0, 0, 3].item()  # so target points move 0.5 to the left in it
+        -0.5
+    """
+    if cam_to_world.ndim != 4 or cam_to_world.shape[1] < 2 or cam_to_world.shape[2:] != (4, 4):
+        raise ValueError(f"cam_to_world must be (B, F >= 2, 4, 4), got {tuple(cam_to_world.shape)}")
+    return torch.linalg.inv(cam_to_world[:, 1:]) @ cam_to_world[:, :1]
+
+
 def project(points: torch.Tensor, K: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:
     """Pinhole projection of camera points (B,3,H,W) with K (B,3,3) -> pixel coordinates (B,2,H,W)."""
     B, _, H, W = points.shape

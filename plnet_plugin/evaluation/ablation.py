@@ -68,6 +68,10 @@ ROW_LABELS: dict[str, str] = {
     "l": "L_pe + L_cos + L_pc + L_lc",
 }
 
+#: the untrained reference row (:class:`ConstantDepth`), evaluated once, ``seed`` None
+REFERENCE_ROW = "const"
+ROW_LABELS[REFERENCE_ROW] = "constant depth (untrained reference)"
+
 PROTOCOLS = ("pseudo", "exact")
 #: TrainConfig fields that do not change what a run computes (ignored when reusing a finished run)
 DISPLAY_FIELDS = ("progress", "log_every", "tensorboard")
@@ -89,7 +93,9 @@ class AblationBudget:
         train_scenes, train_frames: synthetic train split (scenes x frames per scene).
         test_scenes, test_frames: synthetic test split (disjoint rooms).
         test_images: evaluate on the first N test frames (None = all).
-        frame_step: k, source frames at t - k and t + k (None: the reader's default, 5).
+        frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
+        pose: ``"net"`` (the pose network, the paper's setting) or ``"gt"`` (the rendered camera
+            motion: a control that isolates what the depth terms do, see docs/experiments.md).
         data_seed: base seed of the rendered rooms.
         device: ``cpu``, ``cuda`` or ``auto``.
     """
@@ -106,6 +112,7 @@ class AblationBudget:
     test_frames: int = 20
     test_images: int | None = None
     frame_step: int | None = None
+    pose: str = "net"
     data_seed: int = 0
     device: str = "auto"
 
@@ -119,6 +126,10 @@ class AblationBudget:
                 raise ValueError(f"{name} must be a positive multiple of 32, got {value!r}")
         if not self.seeds:
             raise ValueError("seeds must not be empty")
+        if self.pose not in ("net", "gt"):
+            raise ValueError(f"pose must be 'net' or 'gt', got {self.pose!r}")
+        if self.frame_step is not None and self.frame_step < 1:
+            raise ValueError(f"frame_step must be >= 1, got {self.frame_step!r}")
         if not self.lr > 0:
             raise ValueError(f"lr must be > 0, got {self.lr!r}")
         self.seeds = tuple(int(s) for s in self.seeds)
@@ -144,7 +155,8 @@ def train_config(overrides: dict, seed: int, budget: AblationBudget, data: Path,
     values = {"method": method, "dataset": "synthetic", "data": str(data), "out": str(out), "height": budget.height,
               "width": budget.width, "batch_size": budget.batch_size, "lr": budget.lr, "max_steps": budget.steps,
               "lr_decay_epochs": [], "seed": seed, "device": budget.device, "progress": progress,
-              "save_every": budget.steps, "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step}
+              "save_every": budget.steps, "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step,
+              "pose": budget.pose}
     values.update(overrides)
     return TrainConfig(**values).resolve()
 
@@ -190,6 +202,23 @@ def evaluate_checkpoint(checkpoint: Path, data: Path, budget: AblationBudget, pr
                           prior_cache=prior_cache)
 
 
+class ConstantDepth(torch.nn.Module):
+    """The untrained reference: the same depth at every pixel (median scaling makes its value moot).
+
+    Its points lie on one sphere about the camera, nearly a plane at these fields of view, so it
+    scores almost perfect flatness and straightness with no depth at all: a trained row must beat
+    its ``rel`` before its structure numbers mean anything.
+    """
+
+    def __init__(self, height: int, width: int):
+        super().__init__()
+        self.height, self.width = int(height), int(width)
+
+    def forward(self, image: torch.Tensor, K: torch.Tensor) -> dict[int, dict[str, torch.Tensor]]:
+        ones = image.new_ones(image.shape[0], 1, *image.shape[-2:])
+        return {0: {"depth": ones, "disp": ones}}
+
+
 def result_rows(results: dict, **keys) -> list[dict]:
     """One flat row per protocol (``pseudo``, ``exact``) of an ``evaluate_model`` result."""
     depth = results["depth"]
@@ -211,7 +240,7 @@ def _mean_spread(values: list[float]) -> tuple[float, float]:
 def format_table(rows: list[dict], protocol: str) -> str:
     """Table 3's layout for one protocol: mean over seeds (± population std when >1 seed)."""
     lines = ["| ID | Methods | seeds | " + " | ".join(HEADERS) + " |", "|---" * (len(HEADERS) + 3) + "|"]
-    for row in ROWS:
+    for row in (REFERENCE_ROW, *ROWS):
         chosen = [r for r in rows if r["row"] == row and r["protocol"] == protocol]
         if not chosen:
             continue
@@ -219,7 +248,8 @@ def format_table(rows: list[dict], protocol: str) -> str:
         for metric in METRICS:
             mean, spread = _mean_spread([r[metric] for r in chosen])
             cells.append(f"{mean:.4f}" + (f" ± {spread:.4f}" if math.isfinite(spread) else ""))
-        lines.append(f"| ({row}) | {ROW_LABELS[row]} | {len(chosen)} | " + " | ".join(cells) + " |")
+        seeds = "-" if row == REFERENCE_ROW else str(len(chosen))
+        lines.append(f"| ({row}) | {ROW_LABELS[row]} | {seeds} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -295,12 +325,19 @@ def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str,
     unknown = [r for r in rows if r not in ROWS]
     if unknown:
         raise ValueError(f"rows must be among {list(ROWS)}, got {unknown}")
+    from plnet_plugin.baseline.trainer import resolve_device
+    from plnet_plugin.evaluation.evaluate import evaluate_model
+
     tic = time.perf_counter()
     data = prepare_data(work / "data", budget, progress)
     results: list[dict] = []
     examples: dict[str, dict] = {}
     seconds: dict[str, float] = {}
     first_K = test_dataset(data, budget)[0]["K"]
+    reference = evaluate_model(ConstantDepth(budget.height, budget.width), test_dataset(data, budget),
+                               device=resolve_device(budget.device), protocol="synthetic",
+                               max_images=budget.test_images, progress=progress, prior_cache=work / "pseudo_labels")
+    results.extend(result_rows(reference, row=REFERENCE_ROW, seed=None))
     for seed in budget.seeds:
         for row in rows:
             start = time.perf_counter()
@@ -318,6 +355,7 @@ def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str,
         "budget": dataclasses.asdict(budget),
         "note": note,
         "relative_change_l_vs_b": {p: relative_change(results, p) for p in PROTOCOLS},
+        "relative_change_b_vs_const": {p: relative_change(results, p, base=REFERENCE_ROW, other="b") for p in PROTOCOLS},
         "seconds": {"total": time.perf_counter() - tic, **seconds},
         "torch_threads": torch.get_num_threads(),
     }
@@ -346,6 +384,10 @@ def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudg
     parser.add_argument("--train-frames", type=int, default=defaults.train_frames)
     parser.add_argument("--test-scenes", type=int, default=defaults.test_scenes)
     parser.add_argument("--test-frames", type=int, default=defaults.test_frames)
+    parser.add_argument("--frame-step", type=int, default=defaults.frame_step,
+                        help="k, source frames at t - k and t + k (default: the synthetic preset, 5)")
+    parser.add_argument("--pose", choices=("net", "gt"), default=defaults.pose,
+                        help="camera motion: the pose network (paper) or the rendered ground truth (control)")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
 
 
@@ -366,7 +408,8 @@ def main(args: argparse.Namespace) -> int:
         budget = AblationBudget(steps=args.steps, height=args.height, width=args.width, batch_size=args.batch_size,
                                 lr=args.lr, seeds=tuple(args.seeds), train_scenes=args.train_scenes,
                                 train_frames=args.train_frames, test_scenes=args.test_scenes,
-                                test_frames=args.test_frames, test_images=args.test_images, device=args.device)
+                                test_frames=args.test_frames, test_images=args.test_images,
+                                frame_step=args.frame_step, pose=args.pose, device=args.device)
     except ValueError as exc:
         print(f"plnet ablate: error: {exc}", file=sys.stderr)
         return 2

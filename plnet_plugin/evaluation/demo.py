@@ -156,7 +156,8 @@ def main(args: argparse.Namespace) -> int:
         budget = dataclasses.replace(DEMO_BUDGET, steps=args.steps, height=args.height, width=args.width,
                                      batch_size=args.batch_size, lr=args.lr, seeds=(args.seed,),
                                      train_scenes=args.train_scenes, train_frames=args.train_frames,
-                                     test_scenes=args.test_scenes, test_frames=args.test_frames, device=args.device)
+                                     test_scenes=args.test_scenes, test_frames=args.test_frames,
+                                     frame_step=args.frame_step, pose=args.pose, device=args.device)
     except ValueError as exc:
         print(f"plnet demo: error: {exc}", file=sys.stderr)
         return 2
