@@ -41,9 +41,14 @@ def test_rows_are_table3_through_the_trainer_config(tmp_path):
     full = train_config(ROWS["l"], 0, budget, tmp_path, tmp_path / "l", progress=False)
     for name in ("head", "smoothness", "w_smooth", "w_pc", "w_lc", "photometric", "modulation", "pose"):
         assert getattr(full, name) == getattr(plnet, name), name  # row (l) is the PLNet preset
-    control = AblationBudget(steps=7, seeds=(3,), pose="gt", frame_step=3)
+    assert (full.min_depth, full.max_depth) == (0.1, 10.0)
+    control = AblationBudget(steps=7, seeds=(3,), pose="gt", frame_step=3, disparity_range=(0.5, 20))
     cfg = train_config(ROWS["b"], 3, control, tmp_path, tmp_path / "gt", progress=False)
-    assert (cfg.pose, cfg.frame_step) == ("gt", 3)
+    assert (cfg.pose, cfg.frame_step, cfg.min_depth, cfg.max_depth) == ("gt", 3, 0.5, 20.0)
+    planar = train_config(ROWS["l"], 3, control, tmp_path, tmp_path / "gt", progress=False)
+    assert (planar.min_depth, planar.max_depth) == (0.1, 10.0)  # the planar head is unbounded, as PLNet's
+    baseline = train_config({}, 3, control, tmp_path, tmp_path / "gt", progress=False, method="baseline")
+    assert (baseline.head, baseline.min_depth) == ("disparity", 0.5)
 
 
 def _row(row, seed, protocol, value):
@@ -68,6 +73,8 @@ def test_budget_rejects_bad_values():
         AblationBudget(seeds=())
     with pytest.raises(ValueError, match="pose"):
         AblationBudget(pose="imu")
+    with pytest.raises(ValueError, match="disparity_range"):
+        AblationBudget(disparity_range=(10.0, 0.1))
     with pytest.raises(ValueError, match="rows"):
         ablation.run_ablation(AblationBudget(), None, None, rows=("z",))
 

@@ -96,6 +96,10 @@ class AblationBudget:
         frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
         pose: ``"net"`` (the pose network, the paper's setting) or ``"gt"`` (the rendered camera
             motion: a control that isolates what the depth terms do, see docs/experiments.md).
+        disparity_range: (min, max) depth of the sigmoid disparity head of rows (b) and (d)
+            (Monodepth2's 0.1-10 m by default). With ``pose="gt"`` depth is metric and that range
+            starts the head at 0.19 m, 15x nearer than the rooms, where a seed can slide into the
+            sigmoid's flat far end (depth = max everywhere); 0.5-20 m starts it at 1 m.
         data_seed: base seed of the rendered rooms.
         device: ``cpu``, ``cuda`` or ``auto``.
     """
@@ -113,6 +117,7 @@ class AblationBudget:
     test_images: int | None = None
     frame_step: int | None = None
     pose: str = "net"
+    disparity_range: tuple[float, float] = (0.1, 10.0)
     data_seed: int = 0
     device: str = "auto"
 
@@ -133,6 +138,10 @@ class AblationBudget:
         if not self.lr > 0:
             raise ValueError(f"lr must be > 0, got {self.lr!r}")
         self.seeds = tuple(int(s) for s in self.seeds)
+        low, high = (float(v) for v in self.disparity_range)
+        if not 0 < low < high:
+            raise ValueError(f"disparity_range must be 0 < min < max, got {self.disparity_range!r}")
+        self.disparity_range = (low, high)
 
 
 def prepare_data(root: str | Path, budget: AblationBudget, progress: bool = True) -> Path:
@@ -149,7 +158,8 @@ def prepare_data(root: str | Path, budget: AblationBudget, progress: bool = True
 
 def train_config(overrides: dict, seed: int, budget: AblationBudget, data: Path, out: Path, progress: bool = True,
                  method: str = "plnet"):
-    """The resolved TrainConfig of one run: ``method``'s preset, the budget, then ``overrides``."""
+    """The resolved TrainConfig of one run: ``method``'s preset, the budget, then ``overrides``
+    (and the budget's ``disparity_range`` when the head is the sigmoid disparity head)."""
     from plnet_plugin.baseline.config import TrainConfig
 
     values = {"method": method, "dataset": "synthetic", "data": str(data), "out": str(out), "height": budget.height,
@@ -158,7 +168,11 @@ def train_config(overrides: dict, seed: int, budget: AblationBudget, data: Path,
               "save_every": budget.steps, "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step,
               "pose": budget.pose}
     values.update(overrides)
-    return TrainConfig(**values).resolve()
+    config = TrainConfig(**values).resolve()
+    if config.head == "disparity":
+        low, high = budget.disparity_range
+        config = dataclasses.replace(config, min_depth=low, max_depth=high).resolve()
+    return config
 
 
 def train_run(config) -> Path:
@@ -388,6 +402,8 @@ def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudg
                         help="k, source frames at t - k and t + k (default: the synthetic preset, 5)")
     parser.add_argument("--pose", choices=("net", "gt"), default=defaults.pose,
                         help="camera motion: the pose network (paper) or the rendered ground truth (control)")
+    parser.add_argument("--disparity-range", type=float, nargs=2, default=defaults.disparity_range,
+                        metavar=("MIN", "MAX"), help="depth range (m) of the sigmoid disparity head (rows b, d)")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
 
 
@@ -409,7 +425,8 @@ def main(args: argparse.Namespace) -> int:
                                 lr=args.lr, seeds=tuple(args.seeds), train_scenes=args.train_scenes,
                                 train_frames=args.train_frames, test_scenes=args.test_scenes,
                                 test_frames=args.test_frames, test_images=args.test_images,
-                                frame_step=args.frame_step, pose=args.pose, device=args.device)
+                                frame_step=args.frame_step, pose=args.pose,
+                                disparity_range=tuple(args.disparity_range), device=args.device)
     except ValueError as exc:
         print(f"plnet ablate: error: {exc}", file=sys.stderr)
         return 2

@@ -157,7 +157,8 @@ def main(args: argparse.Namespace) -> int:
                                      batch_size=args.batch_size, lr=args.lr, seeds=(args.seed,),
                                      train_scenes=args.train_scenes, train_frames=args.train_frames,
                                      test_scenes=args.test_scenes, test_frames=args.test_frames,
-                                     frame_step=args.frame_step, pose=args.pose, device=args.device)
+                                     frame_step=args.frame_step, pose=args.pose,
+                                     disparity_range=tuple(args.disparity_range), device=args.device)
     except ValueError as exc:
         print(f"plnet demo: error: {exc}", file=sys.stderr)
         return 2
