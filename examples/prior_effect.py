@@ -10,7 +10,9 @@ loss of the bundled baseline (SSIM + L1 through the ground-truth poses; per-pixe
 sources with auto-masking by default) plus, per variant, the prior terms with the paper's weights
 (0.2 L_cos, 2.0 L_pc, 0.5 L_lc) through :class:`plnet_plugin.PLNetPriors`. As in training, L_pc and
 L_lc use *pseudo* labels from the RGB target (Felzenszwalb superpixels and LSD lines,
-:func:`plnet_plugin.extract_superpixels`, :func:`plnet_plugin.extract_lines`).
+:func:`plnet_plugin.extract_superpixels`, :func:`plnet_plugin.extract_lines`); the variant
+``pe+lc(exact)`` gives L_lc the scored ground-truth line pixels instead, to tell the loss's effect
+from the detector's coverage.
 
 Each result is scored against the *exact* ground truth with
 :func:`plnet_plugin.metrics.structure_metrics` (per-image median scaling): flatness on the
@@ -50,13 +52,25 @@ from plnet_plugin.baseline.view_synthesis import warp_source
 from plnet_plugin.data.synthetic import SyntheticScene
 from plnet_plugin.metrics import depth_metrics, structure_metrics
 
-#: the variants: name -> (w_cos, w_pc, w_lc); the weights are the paper's (Sec. 4.1)
-VARIANTS: dict[str, tuple[float, float, float]] = {
-    "pe": (0.0, 0.0, 0.0),
-    "pe+cos": (0.2, 0.0, 0.0),
-    "pe+pc": (0.0, 2.0, 0.0),
-    "pe+lc": (0.0, 0.0, 0.5),
-    "pe+all": (0.2, 2.0, 0.5),
+@dataclass(frozen=True)
+class Variant:
+    """One row of the experiment: the prior weights (the paper's, Sec. 4.1, when on) and which line
+    labels L_lc sees: ``"lsd"`` (the pseudo labels of training) or ``"exact"`` (the scored
+    ground-truth line pixels, which separates what the loss does from what LSD finds)."""
+
+    cos: float = 0.0
+    pc: float = 0.0
+    lc: float = 0.0
+    line_labels: str = "lsd"
+
+
+VARIANTS: dict[str, Variant] = {
+    "pe": Variant(),
+    "pe+cos": Variant(cos=0.2),
+    "pe+pc": Variant(pc=2.0),
+    "pe+lc": Variant(lc=0.5),
+    "pe+lc(exact)": Variant(lc=0.5, line_labels="exact"),
+    "pe+all": Variant(cos=0.2, pc=2.0, lc=0.5),
 }
 
 #: depth is capped here (as the 10 m range of Monodepth2 / P2Net): a pixel the photometric loss
@@ -273,16 +287,18 @@ def initial_coefficients(depth: torch.Tensor, rays: torch.Tensor) -> torch.Tenso
     return rays / (2.0 * depth * (rays * rays).sum(1, keepdim=True))
 
 
-def optimise(clips: dict[str, torch.Tensor], weights: tuple[float, float, float], config: PriorEffectConfig) -> torch.Tensor:
+def optimise(clips: dict[str, torch.Tensor], variant: Variant, config: PriorEffectConfig) -> torch.Tensor:
     """Optimise c~ from the noisy start with L_pe + the weighted priors; returns the final depth (B, 1, H, W)."""
     H, W = config.height, config.width
     rays = pp.pixel_rays(clips["K"], H, W)
     generator = torch.Generator().manual_seed(config.seed)
     start = noisy_start(clips["depth_gt"], config)
     raw = initial_coefficients(start, rays).requires_grad_(True)
-    w_cos, w_pc, w_lc = weights
-    priors = pp.PLNetPriors(pp.PriorWeights(cos=w_cos, pc=w_pc, lc=w_lc), config.num_plane_sets, config.num_line_sets)
+    priors = pp.PLNetPriors(pp.PriorWeights(cos=variant.cos, pc=variant.pc, lc=variant.lc), config.num_plane_sets,
+                            config.num_line_sets)
     batch = {key: clips[key] for key in ("K", "plane_labels", "line_labels")}
+    if variant.line_labels == "exact":
+        batch["line_labels"] = clips["line_gt"]
     batch["image"] = clips["target"]
     if config.optimizer == "adam":
         optimizer = torch.optim.Adam([raw], lr=config.lr)
@@ -319,7 +335,8 @@ def score(depth: torch.Tensor, clips: dict[str, torch.Tensor], low_texture: torc
 
 def run(config: PriorEffectConfig | None = None, variants: tuple[str, ...] = tuple(VARIANTS)) -> dict:
     """Run the variants (default config: :class:`PriorEffectConfig`); returns ``{"config": ...,
-    "start": metrics of the noisy start, "rows": [{"variant": name, metrics..., "seconds"}]}``."""
+    "start": metrics of the noisy start, "lsd_lines": {"recall", "precision"} of the LSD pixels
+    against the scored exact line pixels, "rows": [{"variant": name, metrics..., "seconds"}]}``."""
     config = config or PriorEffectConfig()
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
@@ -328,13 +345,16 @@ def run(config: PriorEffectConfig | None = None, variants: tuple[str, ...] = tup
     clips = load_clips(config)
     low_texture = low_texture_planes(clips["target"], clips["plane_gt"], config.low_texture_gradient)
     start = score(noisy_start(clips["depth_gt"], config), clips, low_texture)
+    exact, lsd = clips["line_gt"] > 0, clips["line_labels"] > 0
+    lsd_lines = {"recall": float((exact & lsd).sum() / exact.sum().clamp_min(1)),
+                 "precision": float((exact & lsd).sum() / lsd.sum().clamp_min(1))}
     rows = []
     for name in variants:
         tic = time.perf_counter()
         row = {"variant": name, **score(optimise(clips, VARIANTS[name], config), clips, low_texture)}
         row["seconds"] = time.perf_counter() - tic
         rows.append(row)
-    return {"config": dataclasses.asdict(config), "start": start, "rows": rows}
+    return {"config": dataclasses.asdict(config), "start": start, "lsd_lines": lsd_lines, "rows": rows}
 
 
 def format_table(results: dict) -> str:
@@ -362,6 +382,8 @@ def main(argv: list[str] | None = None) -> int:
                                photometric=args.photometric, seed=args.seed)
     results = run(config)
     print(format_table(results))
+    print("LSD line labels vs the scored exact line pixels: recall {recall:.2f}, precision {precision:.2f}"
+          .format(**results["lsd_lines"]))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         results["command"] = shlex.join(["python", "examples/prior_effect.py",

@@ -1,9 +1,10 @@
 """The prior-effect experiment (examples/prior_effect.py): the priors flatten and straighten.
 
 The assertions are the measured effects of the committed configuration (see docs/experiments.md):
-L_pc at least halves R_plane on the low-texture ground-truth planes; L_lc alone lowers R_line and
-the line Avg Dev but does *not* halve R_line here (-14 %), all priors together do. The
-reason is recorded in the docs; the test pins what holds so that a regression shows.
+L_pc at least halves R_plane on the low-texture ground-truth planes; L_lc at least halves R_line
+when it sees the lines being scored (exact labels). With the LSD pseudo labels of training, which
+find under half of those line pixels at 96x128, it lowers R_line and the line Avg Dev by less
+(-14 % R_line), and all priors together halve R_line.
 """
 
 import importlib.util
@@ -29,7 +30,7 @@ def prior_effect():
 
 @pytest.fixture(scope="module")
 def results(prior_effect):
-    out = prior_effect.run(variants=("pe", "pe+pc", "pe+lc", "pe+all"))
+    out = prior_effect.run(variants=("pe", "pe+pc", "pe+lc", "pe+lc(exact)", "pe+all"))
     return {row["variant"]: row for row in out["rows"]} | {"start": out["start"]}
 
 
@@ -48,6 +49,13 @@ def test_line_consistency_straightens_lines(results):
     assert lc["line_ratio"] < pe["line_ratio"]
     assert lc["line_avg_dev"] <= 0.7 * pe["line_avg_dev"]
     assert full["line_ratio"] <= 0.5 * pe["line_ratio"]  # all priors together halve R_line
+
+
+@pytest.mark.slow
+def test_line_consistency_halves_r_line_on_the_lines_it_is_given(results):
+    pe, exact = results["pe"], results["pe+lc(exact)"]
+    assert exact["line_ratio"] <= 0.5 * pe["line_ratio"]
+    assert exact["line_avg_dev"] <= 0.5 * pe["line_avg_dev"]
 
 
 @pytest.mark.slow
