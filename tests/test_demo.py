@@ -26,6 +26,10 @@ def test_table_marks_the_direction_of_each_change():
     assert "| depth | δ<1.25 | 0.5000 | 0.5000 | +0.0% |" in table
     assert "(worse)" in demo.format_table(_results(0.20, 0.30))
     assert len(table.splitlines()) == 2 + 3 + 8  # header, rule, depth rows, 2 sources x 4 structure rows
+    with_reference = _results(0.20, 0.15)
+    with_reference[demo.REFERENCE] = _results(0.25, 0.25)["baseline"]
+    table = demo.format_table(with_reference)
+    assert "| depth | AbsRel | 0.2000 | 0.1500 | -25.0% (better) | 0.2500 |" in table
 
 
 @pytest.mark.slow
@@ -35,7 +39,8 @@ def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "| depth | AbsRel |" in printed and "flatness (exact)" in printed
     report = json.loads((out / "demo.json").read_text())
-    assert set(report["results"]) == {"baseline", "PLNet"}
+    assert set(report["results"]) == {"baseline", "PLNet", demo.REFERENCE}
+    assert report["results"][demo.REFERENCE]["flatness"]["exact"]["avg_dev"] < 1e-6  # constant depth is flat
     for name, result in report["results"].items():
         assert result["num_images"] == 2, name
         assert math.isfinite(result["depth"]["abs_rel"]), name

@@ -5,7 +5,9 @@
    per-pixel minimum photometric loss with auto-masking) and PLNet (``--method plnet``: planar
    head, L_cos, L_pc, L_lc, summed photometric loss) for the same few steps from scratch;
 3. evaluate both on the test rooms (``synthetic`` protocol of ``plnet eval``: depth, and flatness
-   and straightness on the paper's pseudo instances and on the exact ground truth);
+   and straightness on the paper's pseudo instances and on the exact ground truth), beside a
+   constant depth map, the untrained reference: perfectly flat, so a method's structure numbers
+   count only once its AbsRel beats that column;
 4. print the side-by-side table and write ``OUT/demo.json``, ``OUT/demo.md`` and the figures
    ``OUT/figures/demo_depth.png`` (RGB | depth | ground truth | error, baseline above PLNet),
    ``OUT/figures/demo_structure.png`` (plane / line deviation maps on exact instances) and
@@ -33,6 +35,7 @@ import numpy as np
 
 from plnet_plugin.evaluation.ablation import (
     AblationBudget,
+    ConstantDepth,
     add_budget_arguments,
     attach_rays,
     evaluate_checkpoint,
@@ -45,6 +48,8 @@ from plnet_plugin.evaluation.ablation import (
 
 #: the two methods, shown in this order: (column title, TrainConfig method preset)
 METHODS = (("baseline", "baseline"), ("PLNet", "plnet"))
+#: the column of the untrained reference (:class:`~plnet_plugin.evaluation.ablation.ConstantDepth`)
+REFERENCE = "constant depth"
 
 #: rows of the printed table: (section, label, key into the results, lower is better)
 TABLE_ROWS = (
@@ -61,24 +66,30 @@ STRUCTURE_ROWS = (
 
 
 def table_lines(results: dict[str, dict]) -> list[tuple[str, str, list[float], bool]]:
-    """(section, metric, values per method, lower is better) for every row of the demo table."""
-    lines = [(section, label, [results[name][a][b] for name, _ in METHODS], lower)
+    """(section, metric, values per column, lower is better) for every row of the demo table; the
+    columns are the methods, then the constant-depth reference when ``results`` has it."""
+    columns = [name for name, _ in METHODS] + ([REFERENCE] if REFERENCE in results else [])
+    lines = [(section, label, [results[name][a][b] for name in columns], lower)
              for section, label, (a, b), lower in TABLE_ROWS]
     for source in ("pseudo", "exact"):
         for kind, label, key in STRUCTURE_ROWS:
-            values = [results[name][kind][source][key] for name, _ in METHODS]
+            values = [results[name][kind][source][key] for name in columns]
             lines.append((f"{kind} ({source})", label, values, True))
     return lines
 
 
 def format_table(results: dict[str, dict]) -> str:
-    """The side-by-side Markdown table (baseline | PLNet | change)."""
-    out = ["| metric | | " + " | ".join(name for name, _ in METHODS) + " | PLNet vs baseline |", "|---|---|---|---|---|"]
-    for section, label, (base, plnet), lower in table_lines(results):
+    """The side-by-side Markdown table (baseline | PLNet | change [| constant depth])."""
+    reference = REFERENCE in results
+    head = "| metric | | " + " | ".join(name for name, _ in METHODS) + " | PLNet vs baseline |"
+    out = [head + (f" {REFERENCE} (untrained) |" if reference else ""), "|---" * (5 + reference) + "|"]
+    for section, label, values, lower in table_lines(results):
+        base, plnet = values[:2]
         change = (plnet - base) / base if base and math.isfinite(base) and math.isfinite(plnet) else float("nan")
         better = (change < 0) == lower if math.isfinite(change) and change != 0 else None
         mark = "" if better is None else (" (better)" if better else " (worse)")
-        out.append(f"| {section} | {label} | {base:.4f} | {plnet:.4f} | {change:+.1%}{mark} |")
+        extra = f" {values[2]:.4f} |" if reference else ""
+        out.append(f"| {section} | {label} | {base:.4f} | {plnet:.4f} | {change:+.1%}{mark} |{extra}")
     return "\n".join(out)
 
 
@@ -129,6 +140,14 @@ def run_demo(budget: AblationBudget, out: Path, progress: bool = True, examples:
         kept[name] = [attach_rays(ex, K) for ex in evaluation.pop("examples")]
         evaluation.pop("per_image")
         results[name] = evaluation
+    from plnet_plugin.baseline.trainer import resolve_device
+    from plnet_plugin.evaluation.evaluate import evaluate_model
+
+    reference = evaluate_model(ConstantDepth(budget.height, budget.width), test_dataset(data, budget),
+                               device=resolve_device(budget.device), protocol="synthetic",
+                               max_images=budget.test_images, progress=progress, prior_cache=out / "pseudo_labels")
+    reference.pop("per_image")
+    results[REFERENCE] = reference
     figures = save_figures(kept, out / "figures")
     seconds["total"] = time.perf_counter() - tic
     report = {"budget": dataclasses.asdict(budget), "results": results, "seconds": seconds,
