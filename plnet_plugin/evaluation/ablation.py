@@ -28,7 +28,11 @@ Outputs (in ``--out``, default ``benchmarks/results``): ``ablation_synthetic.jso
 and ``ablation_synthetic_points.png`` (predicted point clouds of rows b and l beside the ground
 truth, when matplotlib is installed). Example::
 
-    plnet ablate --steps 800 --seeds 0 1 --out benchmarks/results     # the full CPU budget
+    plnet ablate --pose gt --disparity-range 0.5 20 --steps 800 --seeds 0 1 --out benchmarks/results
+    plnet ablate --steps 800 --seeds 0 1 --out /tmp/ablation_pose_net    # the paper's pose network
+
+The committed run is the first (docs/experiments.md explains why the control ``--pose gt``; a
+reference row ``const``, a constant depth map, is evaluated beside the trained rows).
 """
 
 from __future__ import annotations
