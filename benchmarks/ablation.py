@@ -3,9 +3,10 @@
 Trains rows b, d, e, f, h, j, l of PLNet's Table 3 with one budget, evaluates them on the held-out
 synthetic rooms with the pseudo and the exact instances, prints the tables and writes
 ``benchmarks/results/ablation_synthetic.{json,md}`` and ``ablation_synthetic_points.png``.
-All options are those of ``plnet ablate --help``. The full CPU budget (~2 h on 2 cores)::
+All options are those of ``plnet ablate --help``. The committed run (14 runs of 800 steps, 45 min
+on 2 cores as two single-threaded processes, one per seed, sharing ``--work``)::
 
-    python benchmarks/ablation.py --steps 800 --seeds 0 1
+    python benchmarks/ablation.py --pose gt --disparity-range 0.5 20 --steps 800 --seeds 0 1
 
 See docs/experiments.md for the committed runs and their exact commands.
 """
