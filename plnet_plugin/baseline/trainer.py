@@ -2,7 +2,8 @@
 
 One step (see :mod:`plnet_plugin.baseline.hookspec` for the hooks): the batch goes to the device
 (``plnet_on_batch``), the depth net sees the colour-jittered target frame and the pose net the
-jittered frame pairs (``pose="gt"``: no pose net, the sample's ground-truth motion); for every scale the depth (upsampled to the input resolution) warps the
+jittered frame pairs (``pose="gt"``: no pose net, the sample's ground-truth motion); for every
+scale the depth (upsampled to the input resolution) warps the
 un-jittered source frames into the target view (``plnet_after_geometry``), and the photometric,
 smoothness and extra loss hooks return named weighted terms; the total is their sum averaged over
 scales. A non-finite total skips the optimiser step (with a warning and a counter) and
