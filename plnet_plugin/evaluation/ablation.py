@@ -237,6 +237,18 @@ class ConstantDepth(torch.nn.Module):
         return {0: {"depth": ones, "disp": ones}}
 
 
+def evaluate_reference(data: Path, budget: AblationBudget, progress: bool = True,
+                       prior_cache: Path | None = None) -> dict:
+    """``evaluate_model`` of :class:`ConstantDepth` on the test split (what :func:`evaluate_checkpoint`
+    gives a trained run)."""
+    from plnet_plugin.baseline.trainer import resolve_device
+    from plnet_plugin.evaluation.evaluate import evaluate_model
+
+    return evaluate_model(ConstantDepth(budget.height, budget.width), test_dataset(data, budget),
+                          device=resolve_device(budget.device), protocol="synthetic", max_images=budget.test_images,
+                          progress=progress, prior_cache=prior_cache)
+
+
 def result_rows(results: dict, **keys) -> list[dict]:
     """One flat row per protocol (``pseudo``, ``exact``) of an ``evaluate_model`` result."""
     depth = results["depth"]
@@ -343,18 +355,13 @@ def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str,
     unknown = [r for r in rows if r not in ROWS]
     if unknown:
         raise ValueError(f"rows must be among {list(ROWS)}, got {unknown}")
-    from plnet_plugin.baseline.trainer import resolve_device
-    from plnet_plugin.evaluation.evaluate import evaluate_model
-
     tic = time.perf_counter()
     data = prepare_data(work / "data", budget, progress)
     results: list[dict] = []
     examples: dict[str, dict] = {}
     seconds: dict[str, float] = {}
     first_K = test_dataset(data, budget)[0]["K"]
-    reference = evaluate_model(ConstantDepth(budget.height, budget.width), test_dataset(data, budget),
-                               device=resolve_device(budget.device), protocol="synthetic",
-                               max_images=budget.test_images, progress=progress, prior_cache=work / "pseudo_labels")
+    reference = evaluate_reference(data, budget, progress, prior_cache=work / "pseudo_labels")
     results.extend(result_rows(reference, row=REFERENCE_ROW, seed=None))
     for seed in budget.seeds:
         for row in rows:

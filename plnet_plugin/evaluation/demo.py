@@ -35,10 +35,10 @@ import numpy as np
 
 from plnet_plugin.evaluation.ablation import (
     AblationBudget,
-    ConstantDepth,
     add_budget_arguments,
     attach_rays,
     evaluate_checkpoint,
+    evaluate_reference,
     point_cloud_figure,
     prepare_data,
     test_dataset,
@@ -140,12 +140,7 @@ def run_demo(budget: AblationBudget, out: Path, progress: bool = True, examples:
         kept[name] = [attach_rays(ex, K) for ex in evaluation.pop("examples")]
         evaluation.pop("per_image")
         results[name] = evaluation
-    from plnet_plugin.baseline.trainer import resolve_device
-    from plnet_plugin.evaluation.evaluate import evaluate_model
-
-    reference = evaluate_model(ConstantDepth(budget.height, budget.width), test_dataset(data, budget),
-                               device=resolve_device(budget.device), protocol="synthetic",
-                               max_images=budget.test_images, progress=progress, prior_cache=out / "pseudo_labels")
+    reference = evaluate_reference(data, budget, progress, prior_cache=out / "pseudo_labels")
     reference.pop("per_image")
     results[REFERENCE] = reference
     figures = save_figures(kept, out / "figures")
