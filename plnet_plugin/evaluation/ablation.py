@@ -50,6 +50,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from plnet_plugin.baseline.config import POSE_SOURCES
+
 #: Table 3 rows -> TrainConfig overrides (the rest comes from ``method="plnet"`` and the budget)
 ROWS: dict[str, dict] = {
     "b": {"head": "disparity", "smoothness": "disparity", "w_smooth": 0.001, "w_pc": 0.0, "w_lc": 0.0},
@@ -135,8 +137,8 @@ class AblationBudget:
                 raise ValueError(f"{name} must be a positive multiple of 32, got {value!r}")
         if not self.seeds:
             raise ValueError("seeds must not be empty")
-        if self.pose not in ("net", "gt"):
-            raise ValueError(f"pose must be 'net' or 'gt', got {self.pose!r}")
+        if self.pose not in POSE_SOURCES:
+            raise ValueError(f"pose must be one of {POSE_SOURCES}, got {self.pose!r}")
         if self.frame_step is not None and self.frame_step < 1:
             raise ValueError(f"frame_step must be >= 1, got {self.frame_step!r}")
         if not self.lr > 0:
@@ -223,9 +225,9 @@ def evaluate_checkpoint(checkpoint: Path, data: Path, budget: AblationBudget, pr
 class ConstantDepth(torch.nn.Module):
     """The untrained reference: the same depth at every pixel (median scaling makes its value moot).
 
-    Its points lie on one sphere about the camera, nearly a plane at these fields of view, so it
-    scores almost perfect flatness and straightness with no depth at all: a trained row must beat
-    its ``rel`` before its structure numbers mean anything.
+    Its points X = c p all lie on the plane Z = c, so it scores perfect flatness (and straightness up
+    to the width of the line rasters) with no depth at all: a trained row must beat its ``rel``
+    before its structure numbers mean anything.
     """
 
     def __init__(self, height: int, width: int):
@@ -411,7 +413,7 @@ def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudg
     parser.add_argument("--test-frames", type=int, default=defaults.test_frames)
     parser.add_argument("--frame-step", type=int, default=defaults.frame_step,
                         help="k, source frames at t - k and t + k (default: the synthetic preset, 5)")
-    parser.add_argument("--pose", choices=("net", "gt"), default=defaults.pose,
+    parser.add_argument("--pose", choices=POSE_SOURCES, default=defaults.pose,
                         help="camera motion: the pose network (paper) or the rendered ground truth (control)")
     parser.add_argument("--disparity-range", type=float, nargs=2, default=defaults.disparity_range,
                         metavar=("MIN", "MAX"), help="depth range (m) of the sigmoid disparity head (rows b, d)")
