@@ -1,7 +1,7 @@
 """The prior-effect experiment: what L_cos, L_pc and L_lc add to the photometric loss alone.
 
 Two synthetic clips (a target and its sources at t - k and t + k, rendered with 3 x 3 rays per
-pixel, :func:`render_antialiased`) with their ground-truth poses and intrinsics. For each target a
+pixel, ``SyntheticScene(supersample=3)``) with their ground-truth poses and intrinsics. For each target a
 plane-coefficient map c~ (B, 3, H, W) is optimised directly (no network), converted to depth
 through PlanarHead's Eq. 6/8 conversion (:func:`plnet_plugin.coefficients_to_disparity`), from the
 same noisy start: ground-truth depth times ``exp(noise * n)``, n smooth unit Gaussian noise, with
@@ -120,7 +120,7 @@ class PriorEffectConfig:
             ground-truth 3-D point is within this many pixel footprints of the 3-D segment.
         min_line_length_ratio: scored ground-truth segments are longer than this fraction of
             the image diagonal (the line prior's rule).
-        supersampling: rays per pixel along each axis (odd; see :func:`render_antialiased`).
+        supersampling: rays per pixel along each axis (odd; ``SyntheticScene``'s ``supersample``).
         seed: seed of the initial noise and of the point-set draws (the same for every variant).
     """
 
@@ -160,34 +160,6 @@ class PriorEffectConfig:
             raise ValueError(f"targets must be >= frame_step ({self.frame_step}) so that frame t - k exists, got {self.targets}")
 
 
-def render_antialiased(scene: SyntheticScene, index: int, factor: int) -> dict:
-    """Render frame ``index`` at ``factor`` times the resolution and box-filter the colour down.
-
-    The renderer traces one ray per pixel, so fine albedo patterns (wood grain, tile joints) alias
-    and differ from view to view: at 96x128, 12 % of the pixels keep a photometric error above
-    0.1 at the ground-truth depth and pose. Averaging ``factor`` x ``factor`` rays per pixel (odd
-    ``factor``) removes that; the centre ray of each block lands exactly on the output pixel
-    centre, so depth, plane ids and lines are read there and K becomes
-    ``fx / f, fy / f, (cx - (f - 1) / 2) / f, (cy - (f - 1) / 2) / f``.
-
-    Returns:
-        ``rgb`` float (3, H, W) in [0, 1], ``depth`` (H, W), ``planes`` (H, W) int64, ``K`` (3, 3)
-        float64, ``pose`` (4, 4), ``lines`` (the frame's segments with ``p2d`` in output pixels).
-    """
-    if factor < 1 or factor % 2 == 0:
-        raise ValueError(f"factor must be an odd integer >= 1, got {factor}")
-    frame = scene.render(index)
-    centre = (factor - 1) // 2
-    rgb = frame["rgb"].permute(2, 0, 1).float()[None] / 255.0
-    K = frame["K"].clone()
-    K[:2] = K[:2] / factor
-    K[0, 2], K[1, 2] = (frame["K"][0, 2] - centre) / factor, (frame["K"][1, 2] - centre) / factor
-    lines = [{"p3d": s["p3d"], "p2d": [[(u - centre) / factor, (v - centre) / factor] for u, v in s["p2d"]]}
-             for s in frame["lines"]]
-    return {"rgb": F.avg_pool2d(rgb, factor)[0], "depth": frame["depth"][centre::factor, centre::factor],
-            "planes": frame["planes"][centre::factor, centre::factor], "K": K, "pose": frame["pose"], "lines": lines}
-
-
 def load_clips(config: PriorEffectConfig) -> dict[str, torch.Tensor]:
     """Render the clips: a batch dict of targets, sources, GT poses, intrinsics and GT maps.
 
@@ -202,18 +174,20 @@ def load_clips(config: PriorEffectConfig) -> dict[str, torch.Tensor]:
     clips: dict[str, list] = {key: [] for key in keys}
     k, f = config.frame_step, config.supersampling
     for scene_seed in config.scene_seeds:
-        scene = SyntheticScene(scene_seed, config.height * f, config.width * f, num_frames=max(config.targets) + k + 1)
+        scene = SyntheticScene(scene_seed, config.height, config.width, num_frames=max(config.targets) + k + 1,
+                               supersample=f)
         for t in config.targets:
-            frames = [render_antialiased(scene, i, f) for i in (t, t - k, t + k)]
+            frames = [scene.render(i) for i in (t, t - k, t + k)]
+            images = [frame["rgb"].permute(2, 0, 1).float() / 255.0 for frame in frames]
             pose_t = frames[0]["pose"]
-            clips["target"].append(frames[0]["rgb"])
-            clips["sources"].append(torch.stack([frame["rgb"] for frame in frames[1:]]))
+            clips["target"].append(images[0])
+            clips["sources"].append(torch.stack(images[1:]))
             clips["T"].append(torch.stack([torch.linalg.inv(frame["pose"]) @ pose_t for frame in frames[1:]]).float())
             clips["K"].append(frames[0]["K"].float())
             clips["depth_gt"].append(frames[0]["depth"][None])
             clips["plane_gt"].append(frames[0]["planes"])
             clips["line_gt"].append(line_pixels(frames[0], config.line_tolerance, config.min_line_length_ratio))
-            rgb = (frames[0]["rgb"].permute(1, 2, 0) * 255).round().to(torch.uint8).contiguous().numpy()
+            rgb = frames[0]["rgb"].numpy()
             clips["plane_labels"].append(torch.from_numpy(pp.extract_superpixels(rgb).astype(np.int64)))
             clips["line_labels"].append(torch.from_numpy(pp.extract_lines(rgb)[0].astype(np.int64)))
     return {key: torch.stack(values) for key, values in clips.items()}

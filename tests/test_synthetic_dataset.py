@@ -26,7 +26,7 @@ def test_layout_round_trips_render(tmp_path):
     (directory,) = write_synthetic_dataset(tmp_path, "train", scenes=1, frames=3, height=30, width=40, seed=5,
                                            progress=False)
     assert directory == tmp_path / "train" / "scene_0000"
-    scene = SyntheticScene(seed=scene_seed("train", 5, 0), height=30, width=40, num_frames=3)
+    scene = SyntheticScene(seed=scene_seed("train", 5, 0), height=30, width=40, num_frames=3, supersample=3)
     f = scene.render(2)
     depth = cv2.imread(str(directory / "depth" / "000002.png"), cv2.IMREAD_UNCHANGED)
     assert depth.dtype == np.uint16 and depth.shape == (30, 40)
@@ -56,6 +56,19 @@ def test_same_arguments_give_byte_identical_files(tmp_path):
     write_synthetic_dataset(tmp_path / "c", "test", scenes=1, frames=2, height=24, width=32, seed=4, progress=False)
     c = tree_hashes(tmp_path / "c")
     assert c["test/scene_0000/rgb/000000.png"] != a["test/scene_0000/rgb/000000.png"]
+
+
+def test_supersample_is_recorded_and_changes_colour_only(tmp_path):
+    """The default 3 x 3 rays per pixel and one ray per pixel write the same depth, planes and
+    lines; the colours differ, and scene.json says which was used (so changing it re-renders)."""
+    kwargs = {"scenes": 1, "frames": 2, "height": 24, "width": 32, "seed": 3, "progress": False}
+    (box,) = write_synthetic_dataset(tmp_path / "box", "test", **kwargs)
+    (point,) = write_synthetic_dataset(tmp_path / "point", "test", **kwargs, supersample=1)
+    assert json.loads((box / "scene.json").read_text())["supersample"] == 3
+    assert json.loads((point / "scene.json").read_text())["supersample"] == 1
+    a, b = tree_hashes(tmp_path / "box"), tree_hashes(tmp_path / "point")
+    differ = {name for name in a if a[name] != b[name]}
+    assert differ == {"test/scene_0000/rgb/000000.png", "test/scene_0000/rgb/000001.png", "test/scene_0000/scene.json"}
 
 
 def test_complete_scenes_are_kept_unless_overwrite(tmp_path):

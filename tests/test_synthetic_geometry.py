@@ -51,6 +51,8 @@ def test_bad_arguments_raise(scene):
         SyntheticScene(seed=0, height=0, width=8, num_frames=2)
     with pytest.raises(ValueError, match="noise_std"):
         SyntheticScene(seed=0, height=8, width=8, num_frames=2, noise_std=-1.0)
+    with pytest.raises(ValueError, match="supersample"):
+        SyntheticScene(seed=0, height=8, width=8, num_frames=2, supersample=2)
 
 
 def _warp_error(scene: SyntheticScene, src: int, dst: int, pose_of_dst: torch.Tensor) -> tuple[float, float]:
@@ -88,6 +90,32 @@ def test_photometric_reprojection_t_to_t_plus_5(scene):
     # the check can fail: a wrong pose (that of frame t+15) leaves a much larger error
     wrong, _ = _warp_error(scene, 20, 25, scene.render(35)["pose"])
     assert wrong > 3 * err
+
+
+def _photometric_error_at_truth(scene: SyntheticScene, target: int, source: int) -> float:
+    """The training loss's per-pixel error (SSIM + L1), mean over the image, of ``source`` warped
+    into ``target`` with the true depth and motion."""
+    from plnet_plugin.baseline.photometric import photometric_error
+    from plnet_plugin.baseline.view_synthesis import warp_source
+
+    a, b = scene.render(target), scene.render(source)
+    image = lambda frame: frame["rgb"].permute(2, 0, 1)[None].float() / 255  # noqa: E731
+    motion = (torch.linalg.inv(b["pose"]) @ a["pose"]).float()[None]
+    warped, _ = warp_source(image(b), a["depth"][None, None], motion, a["K"].float()[None])
+    return photometric_error(warped, image(a)).mean().item()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_supersampling_keeps_geometry_and_removes_texture_aliasing(seed):
+    """3 x 3 rays per pixel: depth, plane ids, K and lines are the centre ray's (those of one ray
+    per pixel), while the photometric error at the true depth and pose, which aliased textures
+    raise, drops below 60 % of the one-ray value (measured 0.43 and 0.42 for these seeds)."""
+    point, box = (SyntheticScene(seed, 60, 80, num_frames=30, supersample=s) for s in (1, 3))
+    a, b = point.render(20), box.render(20)
+    assert torch.equal(a["depth"], b["depth"]) and torch.equal(a["planes"], b["planes"])
+    assert torch.equal(a["K"], b["K"]) and a["lines"] == b["lines"]
+    assert (a["rgb"].float() - b["rgb"].float()).abs().mean() < 5  # same picture, antialiased
+    assert _photometric_error_at_truth(box, 20, 25) < 0.6 * _photometric_error_at_truth(point, 20, 25)
 
 
 @pytest.mark.parametrize("seed", [0, 2])

@@ -28,6 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="base seed (default: 0)")
     parser.add_argument("--noise", type=float, default=0.0,
                         help="std of Gaussian sensor noise on [0, 1] colours (default: 0, exact brightness constancy)")
+    parser.add_argument("--supersample", type=int, default=3,
+                        help="rays per pixel along each axis, odd; the colour averages them (default: 3, 9 rays)")
     parser.add_argument("--overwrite", action="store_true", help="re-render scenes that are already complete")
     parser.add_argument("--workers", type=int, default=1,
                         help="scenes rendered in parallel, one process each (default: 1; output does not depend on it)")
@@ -41,8 +43,8 @@ def main(args: argparse.Namespace) -> int:
 
     scenes = DEFAULT_SCENES[args.split] if args.scenes is None else args.scenes
     dirs = write_synthetic_dataset(args.out, args.split, scenes, args.frames, args.height, args.width, args.seed,
-                                   progress=not args.no_progress, noise_std=args.noise, overwrite=args.overwrite,
-                                   workers=args.workers)
+                                   progress=not args.no_progress, noise_std=args.noise, supersample=args.supersample,
+                                   overwrite=args.overwrite, workers=args.workers)
     if args.preview is not None:
         import cv2
 
@@ -50,7 +52,7 @@ def main(args: argparse.Namespace) -> int:
         from .synthetic.render import SyntheticScene
 
         scene = SyntheticScene(scene_seed(args.split, args.seed, 0), args.height, args.width, args.frames,
-                               noise_std=args.noise)
+                               noise_std=args.noise, supersample=args.supersample)
         picks = sorted({0, args.frames // 3, 2 * args.frames // 3})
         args.preview.parent.mkdir(parents=True, exist_ok=True)
         cv2.imwrite(str(args.preview), preview_sheet(scene, picks)[..., ::-1])

@@ -1,9 +1,12 @@
 """Ray-cast rendering of a synthetic room: colour, depth, plane ids and visible 3-D line segments.
 
 :class:`SyntheticScene` samples a room and a handheld trajectory from a seed and renders any frame
-on demand, with no disk access.  One ray per pixel through the integer pixel position
-``((u - cx)/fx, (v - cy)/fy, 1)``; the returned depth is the camera z of the hit (not the ray
-length).  Shading is Lambertian (static point lights with inverse-square fall-off plus ambient, a
+on demand, with no disk access.  The centre ray of a pixel passes through the integer pixel position
+``((u - cx)/fx, (v - cy)/fy, 1)``; the returned depth is the camera z of its hit (not the ray
+length).  With ``supersample=s`` (odd) the colour is the mean linear radiance of s x s rays on a
+regular grid over the pixel's footprint, as a camera integrates light over its pixel area; depth,
+plane ids and lines stay those of the centre ray.  One ray per pixel (``s = 1``) aliases fine
+albedo patterns differently from view to view.  Shading is Lambertian (static point lights with inverse-square fall-off plus ambient, a
 view-independent darkening near the room's edges, no shadows, no specular), so a surface point has
 the same colour in every view.
 
@@ -91,6 +94,10 @@ class SyntheticScene:
         config: :class:`SceneConfig` ranges; defaults follow issue 3.
         noise_std: standard deviation of additive Gaussian sensor noise on the [0, 1] colour
             (default 0: exact brightness constancy); the noise is seeded by (seed, frame).
+        supersample: rays per pixel along each axis, odd (default 1). The colour averages the
+            s x s rays at offsets ``(i - (s - 1) / 2) / s`` pixels, in linear radiance before the
+            gamma; the centre ray (offset 0) gives depth and plane ids, so they do not depend on s.
+            The cost grows as s^2.
         device: torch device the renderer runs on.
 
     ``render(i)`` returns a dict: ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres,
@@ -108,6 +115,7 @@ class SyntheticScene:
         num_frames: int = 300,
         config: SceneConfig | None = None,
         noise_std: float = 0.0,
+        supersample: int = 1,
         device: torch.device | str = "cpu",
     ):
         for name, value in (("height", height), ("width", width), ("num_frames", num_frames)):
@@ -115,8 +123,10 @@ class SyntheticScene:
                 raise ValueError(f"{name} must be a positive int, got {value!r}")
         if noise_std < 0:
             raise ValueError(f"noise_std must be >= 0, got {noise_std}")
+        if not isinstance(supersample, int) or supersample < 1 or supersample % 2 == 0:
+            raise ValueError(f"supersample must be an odd positive int, got {supersample!r}")
         self.seed, self.height, self.width, self.num_frames = int(seed), height, width, num_frames
-        self.noise_std, self.device = float(noise_std), torch.device(device)
+        self.noise_std, self.supersample, self.device = float(noise_std), supersample, torch.device(device)
         rng = np.random.default_rng([int(seed), 0x5CE7E])
         self.layout: SceneLayout = sample_layout(rng, config or SceneConfig())
         self.surfaces = surface_tables(self.layout, self.device)
@@ -148,9 +158,15 @@ class SyntheticScene:
         self._light_pos = torch.tensor(L.light_pos, **f32)
         self._light_power = torch.tensor(L.light_power, **f32)
         self._ambient = torch.tensor(L.ambient, **f32)
-        K = self.K
-        v, u = torch.meshgrid(torch.arange(self.height, dtype=torch.float64),
-                              torch.arange(self.width, dtype=torch.float64), indexing="ij")
+        # the ray grid: s x s rays per pixel, ray (s u + i, s v + j) at pixel offset (i - c, j - c) / s
+        s, c = self.supersample, (self.supersample - 1) // 2
+        self._grid_height, self._grid_width = s * self.height, s * self.width
+        self._grid_K = self.K.clone()
+        self._grid_K[:2, :] *= s
+        self._grid_K[:2, 2] += c
+        K = self._grid_K
+        v, u = torch.meshgrid(torch.arange(self._grid_height, dtype=torch.float64),
+                              torch.arange(self._grid_width, dtype=torch.float64), indexing="ij")
         rays = torch.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], torch.ones_like(u)], -1)
         self._rays = rays.reshape(-1, 3).to(**f32)
         self._gamma = torch.linspace(0, 1, 4096, **f32) ** (1 / GAMMA)
@@ -169,7 +185,7 @@ class SyntheticScene:
         """
         S, n = self.surfaces, len(dirs)
         t, surface = intersect_room_interior(origin, dirs, self._room)
-        obj, pixel = rectangle_pairs(_clip_rows(rects, row0, n // self.width), self.width)
+        obj, pixel = rectangle_pairs(_clip_rows(rects, row0, n // self._grid_width), self._grid_width)
         d = dirs.index_select(0, pixel)
         n_box, n_cyl = len(self._box_packed), len(self._cyl_packed)
         # pairs come grouped by object, and objects are ordered boxes, cylinders, spheres
@@ -223,7 +239,8 @@ class SyntheticScene:
         salt = surface
         if len(self._deco_host):
             # decorations: test only the (decoration, pixel) pairs inside their screen rectangles
-            deco, pixel = rectangle_pairs(_clip_rows(deco_rects, row0, len(dirs) // self.width), self.width)
+            W = self._grid_width
+            deco, pixel = rectangle_pairs(_clip_rows(deco_rects, row0, len(dirs) // W), W)
             r = self._deco_rect.index_select(0, deco)
             st_p = st.index_select(0, pixel)
             inside = ((surface.index_select(0, pixel) == self._deco_host.index_select(0, deco))
@@ -266,8 +283,8 @@ class SyntheticScene:
         R = pose[:3, :3].to(self._rays)
         origin = pose[:3, 3].to(self._rays)
         dirs = self._rays[:, 0:1] * R[:, 0] + self._rays[:, 1:2] * R[:, 1] + R[:, 2]
-        H, W = self.height, self.width
-        rects = screen_rectangles((self._hulls - origin) @ R, self.K.to(dirs), H, W)
+        H, W = self._grid_height, self._grid_width
+        rects = screen_rectangles((self._hulls - origin) @ R, self._grid_K.to(dirs), H, W)
         rects, deco_rects = rects[: self._n_objects], rects[self._n_objects :]
         parts = []
         for row0 in range(0, H, BAND_ROWS):
@@ -275,6 +292,11 @@ class SyntheticScene:
             t, surface = self._cast(origin, band, rects, row0)
             parts.append((t, self._shade(band, origin, t, surface, deco_rects, row0), surface))
         depth, colour, surface = (torch.cat(p) for p in zip(*parts))
+        s, c = self.supersample, (self.supersample - 1) // 2
+        H, W = self.height, self.width
+        depth = depth.reshape(H, s, W, s)[:, c, :, c].reshape(-1)
+        surface = surface.reshape(H, s, W, s)[:, c, :, c].reshape(-1)
+        colour = colour.reshape(H, s, W, s, 3).mean(dim=(1, 3)).reshape(-1, 3)
         levels = len(self._gamma) - 1
         colour = self._gamma.take((colour.clamp(0, 1) * levels + 0.5).long())
         if self.noise_std > 0:

@@ -80,6 +80,7 @@ def write_synthetic_dataset(
     progress: bool = True,
     *,
     noise_std: float = 0.0,
+    supersample: int = 3,
     overwrite: bool = False,
     workers: int = 1,
 ) -> list[Path]:
@@ -93,6 +94,10 @@ def write_synthetic_dataset(
         seed: base seed; the same arguments give byte-identical files.
         progress: show a tqdm progress bar over all frames.
         noise_std: Gaussian sensor noise on [0, 1] colours (0 keeps exact brightness constancy).
+        supersample: rays per pixel along each axis, odd (default 3: the colour integrates 9 rays
+            over the pixel's footprint, see :class:`SyntheticScene`); 1 casts one ray per pixel,
+            whose aliased textures raise the photometric error at the true depth and pose about
+            threefold (``docs/synthetic.md``).
         overwrite: re-render scenes that are already complete with the same parameters
             (by default they are kept, so calling this on first use is cheap the second time).
         workers: scenes rendered in parallel, one single-threaded process each (the files do not
@@ -113,7 +118,8 @@ def write_synthetic_dataset(
     jobs = []
     for i, directory in enumerate(dirs):
         meta = {"generator_version": GENERATOR_VERSION, "seed": scene_seed(split, seed, i), "frames": frames,
-                "height": height, "width": width, "noise_std": noise_std}
+                "height": height, "width": width, "noise_std": noise_std,
+                "supersample": supersample}
         marker = directory / "scene.json"
         if overwrite or not marker.exists() or json.loads(marker.read_text()) != meta:
             jobs.append((directory, meta))
@@ -143,8 +149,8 @@ def _write_scene_job(job: tuple[Path, dict]) -> None:
 
 
 def write_scene(directory: Path, meta: dict, on_frame: Callable[[int], object] | None = None) -> None:
-    """Render one scene described by ``meta`` (seed, frames, height, width, noise_std) into ``directory``;
-    ``scene.json`` is written last, so an interrupted scene is re-rendered next time."""
+    """Render one scene described by ``meta`` (seed, frames, height, width, noise_std, supersample)
+    into ``directory``; ``scene.json`` is written last, so an interrupted scene is re-rendered next time."""
     for sub in ("rgb", "depth", "planes", "lines"):
         (directory / sub).mkdir(parents=True, exist_ok=True)
     marker = directory / "scene.json"
@@ -152,7 +158,8 @@ def write_scene(directory: Path, meta: dict, on_frame: Callable[[int], object] |
     # prior label maps cached from a previous render describe other images
     shutil.rmtree(directory / "priors", ignore_errors=True)
     frames, height, width = meta["frames"], meta["height"], meta["width"]
-    scene = SyntheticScene(meta["seed"], height, width, frames, noise_std=meta["noise_std"])
+    scene = SyntheticScene(meta["seed"], height, width, frames, noise_std=meta["noise_std"],
+                           supersample=meta["supersample"])
     K = scene.K
     (directory / "intrinsics.txt").write_text(
         f"{K[0, 0]:.10g} {K[1, 1]:.10g} {K[0, 2]:.10g} {K[1, 2]:.10g} {width} {height}\n")
