@@ -11,7 +11,9 @@ For synthetic training samples (96x128, frames t and t +- k) this measures, per 
   far below 1 the loss has a local minimum near "no motion", which a pose network trained from
   scratch sits in;
 * the same with both frames blurred (Gaussian, sigma in pixels): a wider basin with the same
-  geometry, which separates "the image content is too high-frequency" from "the warp is wrong".
+  geometry, which separates "the image content is too high-frequency" from "the warp is wrong";
+* all of it for rooms rendered with one ray per pixel and with 3 x 3 (``--supersample``, the
+  writer's default): what the aliasing of one ray per pixel does to the basin.
 
 Prints a table and writes ``benchmarks/results/bench_photometric_basin.json``.
 
@@ -103,25 +105,30 @@ def main() -> None:
     parser.add_argument("--blur", type=float, default=2.0, help="sigma (px) of the blurred variant; 0 = skip")
     parser.add_argument("--samples", type=int, default=4, help="samples per frame step")
     parser.add_argument("--steps", type=int, default=250, help="Adam steps of the free-pose fit")
-    parser.add_argument("--data", type=Path, default=None, help="a synthetic root (default: render 2 rooms)")
+    parser.add_argument("--supersample", type=int, nargs="+", default=[1, 3],
+                        help="rays per pixel along each axis of the rendered rooms, one set per value")
+    parser.add_argument("--data", type=Path, default=None,
+                        help="a synthetic root (default: render 2 rooms per --supersample value)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_photometric_basin.json"))
     args = parser.parse_args()
     torch.manual_seed(0)
     tic = time.perf_counter()
+    results = []
     with tempfile.TemporaryDirectory() as tmp:
-        root = args.data
-        if root is None:
-            root = Path(tmp)
-            write_synthetic_dataset(root, "train", scenes=2, frames=60, height=96, width=128, progress=False)
-        results = []
-        for k in args.frame_steps:
-            batch = load_batch(root, k, args.samples)
-            for blur in ([0.0, args.blur] if args.blur > 0 else [0.0]):
-                results.append({"frame_step": k, "blur_sigma": blur, **measure(batch, args.steps, blur)})
-    header = ("k", "blur", "flow px", "identity", "gt", "const", "rot only", "free pose", "gap closed")
+        sets = [(None, args.data)] if args.data is not None else [(s, Path(tmp) / f"s{s}") for s in args.supersample]
+        for supersample, root in sets:
+            if supersample is not None:
+                write_synthetic_dataset(root, "train", scenes=2, frames=60, height=96, width=128, progress=False,
+                                        supersample=supersample)
+            for k in args.frame_steps:
+                batch = load_batch(root, k, args.samples)
+                for blur in ([0.0, args.blur] if args.blur > 0 else [0.0]):
+                    results.append({"supersample": supersample, "frame_step": k, "blur_sigma": blur,
+                                    **measure(batch, args.steps, blur)})
+    header = ("rays/px", "k", "blur", "flow px", "identity", "gt", "const", "rot only", "free pose", "gap closed")
     print(" | ".join(f"{h:>9}" for h in header))
     for r in results:
-        cells = [r["frame_step"], r["blur_sigma"], r["flow_px"], r["identity"], r["gt"], r["const"],
+        cells = ["-" if r["supersample"] is None else r["supersample"] ** 2, r["frame_step"], r["blur_sigma"], r["flow_px"], r["identity"], r["gt"], r["const"],
                  r["rotation_only"], r["free_pose"], r["gap_closed"]]
         print(" | ".join(f"{c:>9.4g}" if isinstance(c, float) else f"{c:>9}" for c in cells))
     report = {"results": results, "samples": args.samples, "free_pose_steps": args.steps,
