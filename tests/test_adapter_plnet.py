@@ -80,3 +80,26 @@ def test_method_presets_resolve_to_the_paper_values():
     assert (plnet.num_plane_sets, plnet.num_line_sets, plnet.scales) == (512, 128, [0])
     override = TrainConfig(method="plnet", w_lc=0.0).resolve()
     assert override.w_lc == 0.0 and override.w_pc == 2.0
+
+
+def test_gt_prior_labels_example_plugin_replaces_the_pseudo_labels(tmp_path, monkeypatch):
+    """examples/gt_prior_labels.py, registered like ``--plugin gt_prior_labels``, runs before the
+    adapter: the sampled sets then come from the rendered plane ids and 3-D segments."""
+    from pathlib import Path
+
+    from plnet_plugin.data import SyntheticIndoor, write_synthetic_dataset
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "examples"))
+    write_synthetic_dataset(tmp_path, "train", scenes=1, frames=12, height=48, width=64, progress=False)
+    config = TrainConfig(method="plnet", data=str(tmp_path), height=64, width=64).resolve()
+    sample = SyntheticIndoor(tmp_path, "train", height=48, width=64, frames=3, frame_step=2)[4]
+    for pm, expected in ((make_plugin_manager(), None), (make_plugin_manager(["gt_prior_labels"]), sample)):
+        prepared = dict(sample)
+        pm.hook.plnet_prepare_sample(sample=prepared, config=config)
+        if expected is None:  # the adapter alone: superpixels and LSD, not the ground truth
+            assert not torch.equal(prepared["plane_labels"], sample["plane_gt"])
+        else:
+            assert torch.equal(prepared["plane_labels"], sample["plane_gt"])
+            assert torch.equal(prepared["line_labels"], sample["line_gt"])
+    with pytest.raises(ValueError, match="plane_gt"):
+        make_plugin_manager(["gt_prior_labels"]).hook.plnet_prepare_sample(sample={"color": None}, config=config)
