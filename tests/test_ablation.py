@@ -49,6 +49,9 @@ def test_rows_are_table3_through_the_trainer_config(tmp_path):
     assert (planar.min_depth, planar.max_depth) == (0.1, 10.0)  # the planar head is unbounded, as PLNet's
     baseline = train_config({}, 3, control, tmp_path, tmp_path / "gt", progress=False, method="baseline")
     assert (baseline.head, baseline.min_depth) == ("disparity", 0.5)
+    assert full.plugins == [] and cfg.plugins == []
+    oracle = AblationBudget(steps=7, seeds=(3,), pose="gt", plugins=["gt_prior_labels"])
+    assert train_config(ROWS["l"], 3, oracle, tmp_path, tmp_path / "o", progress=False).plugins == ["gt_prior_labels"]
 
 
 def _row(row, seed, protocol, value):

@@ -108,6 +108,9 @@ class AblationBudget:
             sigmoid's flat far end (depth = max everywhere); 0.5-20 m starts it at 1 m.
         data_seed: base seed of the rendered rooms.
         device: ``cpu``, ``cuda`` or ``auto``.
+        plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
+            ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
+            L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
     """
 
     steps: int = 800
@@ -126,6 +129,7 @@ class AblationBudget:
     disparity_range: tuple[float, float] = (0.1, 10.0)
     data_seed: int = 0
     device: str = "auto"
+    plugins: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "train_scenes", "train_frames", "test_scenes", "test_frames"):
@@ -148,6 +152,7 @@ class AblationBudget:
         if not 0 < low < high:
             raise ValueError(f"disparity_range must be 0 < min < max, got {self.disparity_range!r}")
         self.disparity_range = (low, high)
+        self.plugins = tuple(str(p) for p in self.plugins)
 
 
 def prepare_data(root: str | Path, budget: AblationBudget, progress: bool = True) -> Path:
@@ -172,7 +177,7 @@ def train_config(overrides: dict, seed: int, budget: AblationBudget, data: Path,
               "width": budget.width, "batch_size": budget.batch_size, "lr": budget.lr, "max_steps": budget.steps,
               "lr_decay_epochs": [], "seed": seed, "device": budget.device, "progress": progress,
               "save_every": budget.steps, "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step,
-              "pose": budget.pose}
+              "pose": budget.pose, "plugins": list(budget.plugins)}
     values.update(overrides)
     config = TrainConfig(**values).resolve()
     if config.head == "disparity":
@@ -429,6 +434,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_budget_arguments(parser, defaults)
     parser.add_argument("--test-images", type=int, default=None, help="evaluate the first N test frames only")
     parser.add_argument("--device", default=defaults.device)
+    parser.add_argument("--plugin", dest="plugins", action="append", default=[],
+                        help="extra plugin module for every run (repeatable), e.g. gt_prior_labels")
     parser.add_argument("--note", default="", help="a remark stored with the results (e.g. 'smoke run')")
 
 
@@ -439,7 +446,8 @@ def main(args: argparse.Namespace) -> int:
                                 train_frames=args.train_frames, test_scenes=args.test_scenes,
                                 test_frames=args.test_frames, test_images=args.test_images,
                                 frame_step=args.frame_step, pose=args.pose,
-                                disparity_range=tuple(args.disparity_range), device=args.device)
+                                disparity_range=tuple(args.disparity_range), device=args.device,
+                                plugins=tuple(args.plugins))
     except ValueError as exc:
         print(f"plnet ablate: error: {exc}", file=sys.stderr)
         return 2
