@@ -1,0 +1,84 @@
+"""What trained runs predict on the synthetic test split: depth spread and the planar head's c~.
+
+For each run folder (``<run>/checkpoints/last.pt``) this evaluates every ``--every``-th test image
+of a synthetic root and reports AbsRel (per-image median scaling), the standard deviation of log
+depth per image (prediction and ground truth), and, for the planar head, the median |c~| and the
+quantiles of cos(c~, p). c~ is the raw 3-channel output and p the pixel's ray. Eq. 8 gives
+inverse depth |c~| |p| (1 + cos): a fronto-parallel plane needs c~ along the ray (cos = 1), and a
+plane seen at a grazing angle needs a large c~ nearly opposite to it (cos -> -1). Prints a table
+and writes JSON.
+
+    python benchmarks/diagnose_planar_head.py --data WORK/data WORK/runs/b_seed0 WORK/runs/l_seed0
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+
+from plnet_plugin.baseline.checkpoint import load_depth_model
+from plnet_plugin.data.sequence import SyntheticIndoor
+from plnet_plugin.geometry import pixel_rays
+
+
+def test_batch(data: Path, height: int, width: int, every: int) -> dict:
+    dataset = SyntheticIndoor(data, "test", height=height, width=width, frames=1)
+    picks = range(0, len(dataset), every)
+    batch = torch.utils.data.default_collate([{k: dataset[i][k] for k in ("color", "K", "depth_gt")} for i in picks])
+    batch["color"] = batch["color"][:, 0] if batch["color"].ndim == 5 else batch["color"]
+    return batch
+
+
+def diagnose(run: Path, batch: dict) -> dict:
+    model, _ = load_depth_model(run / "checkpoints" / "last.pt", map_location="cpu")
+    model.eval()
+    with torch.no_grad():
+        out = model(batch["color"], batch["K"])[0]
+    depth, gt = out["depth"], batch["depth_gt"]
+    valid = gt > 0
+    scale = torch.stack([g[v].median() / d[v].median() for d, g, v in zip(depth, gt, valid)]).view(-1, 1, 1, 1)
+    rel = ((depth * scale - gt).abs() / gt.clamp_min(1e-6)).where(valid, torch.nan)
+    row = {"run": str(run), "abs_rel": float(rel.nanmean(dim=(1, 2, 3)).mean()),
+           "log_depth_std": float(torch.stack([d[v].log().std() for d, v in zip(depth, valid)]).mean()),
+           "gt_log_depth_std": float(torch.stack([g[v].log().std() for g, v in zip(gt, valid)]).mean())}
+    if "raw" in out:
+        raw = out["raw"]
+        rays = pixel_rays(batch["K"].to(raw.dtype), *raw.shape[-2:])
+        cos = (raw * rays).sum(1) / (raw.norm(dim=1) * rays.norm(dim=1)).clamp_min(1e-12)
+        quantiles = torch.quantile(cos.flatten(), torch.tensor([0.1, 0.5, 0.9]))
+        row |= {"raw_norm_median": float(raw.norm(dim=1).median()),
+                "cos_q10": float(quantiles[0]), "cos_median": float(quantiles[1]), "cos_q90": float(quantiles[2]),
+                "cos_negative_share": float((cos < 0).float().mean())}
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", type=Path, nargs="+", help="run folders with checkpoints/last.pt")
+    parser.add_argument("--data", type=Path, required=True, help="synthetic root with a test split")
+    parser.add_argument("--height", type=int, default=96)
+    parser.add_argument("--width", type=int, default=128)
+    parser.add_argument("--every", type=int, default=4, help="use every N-th test image (default: 4)")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/planar_head_diagnosis.json"))
+    args = parser.parse_args()
+    batch = test_batch(args.data, args.height, args.width, args.every)
+    rows = [diagnose(run, batch) for run in args.runs]
+    print(f"{'run':>24} {'AbsRel':>7} {'log-depth std':>13} {'(gt)':>6} {'|c~| med':>8} {'cos q10/50/90':>16} {'cos<0':>6}")
+    for r in rows:
+        planar = (f"{r['raw_norm_median']:>8.3f} {r['cos_q10']:>5.2f}/{r['cos_median']:.2f}/{r['cos_q90']:.2f} "
+                  f"{r['cos_negative_share']:>6.3f}") if "cos_median" in r else f"{'-':>8} {'-':>16} {'-':>6}"
+        name = "/".join(Path(r["run"]).parts[-3:])
+        print(f"{name:>24} {r['abs_rel']:>7.4f} {r['log_depth_std']:>13.3f} {r['gt_log_depth_std']:>6.3f} {planar}")
+    report = {"rows": rows, "images": int(batch["color"].shape[0]), "data": str(args.data),
+              "resolution": [args.height, args.width], "command": "python benchmarks/diagnose_planar_head.py "
+              + " ".join(str(r) for r in args.runs) + f" --data {args.data} --every {args.every}"}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=1) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
