@@ -4,8 +4,11 @@ Renders frames of several scenes at 240x320 (ray casting, shading, plane ids and
 no disk) with 1 and 2 torch threads, and with 2 single-threaded processes at once (how
 ``plnet synth --workers 2`` uses two cores), and reports frames/s from wall-clock time and the
 CPU time per frame (1000 / cpu ms is the rate one idle core gives when other jobs share the
-machine).  Also reports the camera baseline between t and t+k and the
-low-texture pixel share.  Prints a table and writes ``benchmarks/results/bench_render.json``.
+machine).  Also reports the camera baseline between t and t+k, the low-texture pixel share, and
+what anti-aliasing buys: at the ablation's 96x128, the training loss's per-pixel photometric error
+(SSIM + L1) of frame t+5 warped into frame t with the true depth, pose and K, and the CPU time per
+frame, for 1 and 3 x 3 rays per pixel.  Prints a table and writes
+``benchmarks/results/bench_render.json``.
 
     OMP_NUM_THREADS=2 python benchmarks/bench_render.py
     python benchmarks/bench_render.py --scenes 2 --frames 10 --height 60 --width 80   # quick
@@ -93,6 +96,30 @@ def scene_statistics(seeds: list[int], height: int, width: int) -> dict:
     }
 
 
+def photometric_error_at_truth(seeds: list[int], height: int, width: int, supersample: int, k: int = 5) -> dict:
+    """Mean photometric error (SSIM + L1, the training loss's per-pixel term) of frame t + k warped
+    into frame t with the true depth, motion and K, over 3 targets per scene; and CPU ms per frame."""
+    from plnet_plugin.baseline.photometric import photometric_error
+    from plnet_plugin.baseline.view_synthesis import warp_source
+
+    torch.set_num_threads(1)
+    errors, cpu, frames = [], 0.0, 0
+    with torch.no_grad():
+        for seed in seeds:
+            scene = SyntheticScene(seed=seed, height=height, width=width, num_frames=120, supersample=supersample)
+            for t in (20, 60, 100):
+                c0 = time.process_time()
+                a, b = scene.render(t), scene.render(t + k)
+                cpu, frames = cpu + time.process_time() - c0, frames + 2
+                image = [f["rgb"].permute(2, 0, 1)[None].float() / 255 for f in (a, b)]
+                motion = (torch.linalg.inv(b["pose"]) @ a["pose"]).float()[None]
+                warped, _ = warp_source(image[1], a["depth"][None, None], motion, a["K"].float()[None])
+                errors.append(float(photometric_error(warped, image[0]).mean()))
+    return {"supersample": supersample, "frame_step": k, "error_at_truth": float(np.mean(errors)),
+            "error_per_scene": [float(np.mean(errors[3 * i:3 * i + 3])) for i in range(len(seeds))],
+            "cpu_ms_per_frame": 1e3 * cpu / frames}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=4)
@@ -101,6 +128,8 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--processes", type=int, default=2, help="also time this many 1-thread processes at once")
+    parser.add_argument("--alias-resolution", type=int, nargs=2, default=[96, 128], metavar=("H", "W"),
+                        help="resolution of the anti-aliasing comparison (default: 96 128, the ablation's)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "bench_render.json")
     args = parser.parse_args()
     seeds = list(range(args.scenes))
@@ -108,9 +137,10 @@ def main() -> None:
     timings = [time_render(seeds, args.frames, args.height, args.width, t) for t in args.threads]
     parallel = time_processes(seeds, args.frames * len(seeds), args.height, args.width, args.processes)
     stats = scene_statistics(seeds, args.height, args.width)
+    aliasing = [photometric_error_at_truth(seeds, *args.alias_resolution, supersample=s) for s in (1, 3)]
     result = {
         "resolution": [args.height, args.width], "scenes": args.scenes, "timings": timings, "processes": parallel,
-        **stats,
+        **stats, "aliasing": {"resolution": args.alias_resolution, "rows": aliasing},
         "load_average_before": load_before, "load_average_after": os.getloadavg(), "cpu_count": os.cpu_count(),
         "torch": torch.__version__, "machine": platform.processor() or platform.machine(),
     }
@@ -127,6 +157,12 @@ def main() -> None:
         print(f"{k:>8} {v['median']:>10.2f} {v['p10']:>6.2f} {v['p90']:>6.2f} {r['median']:>11.2f} {r['p90']:>8.2f}")
     lt = stats["low_texture_share"]
     print(f"low-texture share (5x5 max |grad| < 0.01): mean {lt['mean']:.2f} min {lt['min']:.2f} max {lt['max']:.2f}")
+    print(f"anti-aliasing at {args.alias_resolution[0]}x{args.alias_resolution[1]}: photometric error of t+5 warped "
+          "into t with the true depth and pose")
+    print(f"{'rays/px':>7} {'error':>7} {'per scene':>30} {'cpu ms/frame':>13}")
+    for row in aliasing:
+        scenes = " ".join(f"{e:.4f}" for e in row["error_per_scene"])
+        print(f"{row['supersample'] ** 2:>7} {row['error_at_truth']:>7.4f} {scenes:>30} {row['cpu_ms_per_frame']:>13.1f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1) + "\n")
     print(f"wrote {args.out}")
