@@ -1,16 +1,16 @@
 """The prior-effect experiment: what L_cos, L_pc and L_lc add to the photometric loss alone.
 
 Two synthetic clips (a target and its sources at t - k and t + k, rendered with 3 x 3 rays per
-pixel, ``SyntheticScene(supersample=3)``) with their ground-truth poses and intrinsics. For each target a
-plane-coefficient map c~ (B, 3, H, W) is optimised directly (no network), converted to depth
-through PlanarHead's Eq. 6/8 conversion (:func:`plnet_plugin.coefficients_to_disparity`), from the
-same noisy start: ground-truth depth times ``exp(noise * n)``, n smooth unit Gaussian noise, with
-c~ parallel to the ray, so the start carries no surface orientation. The loss is the photometric
-loss of the bundled baseline (SSIM + L1 through the ground-truth poses; per-pixel minimum over the
-sources with auto-masking by default) plus, per variant, the prior terms with the paper's weights
-(0.2 L_cos, 2.0 L_pc, 0.5 L_lc) through :class:`plnet_plugin.PLNetPriors`. As in training, L_pc and
-L_lc use *pseudo* labels from the RGB target (Felzenszwalb superpixels and LSD lines,
-:func:`plnet_plugin.extract_superpixels`, :func:`plnet_plugin.extract_lines`); the variant
+pixel, ``SyntheticScene(supersample=3)``) with their ground-truth poses and intrinsics. For each
+target a plane-coefficient map c~ (B, 3, H, W) is optimised directly (no network), converted to
+depth through PlanarHead's Eq. 6/8 conversion (:func:`plnet_plugin.coefficients_to_disparity`),
+from the same noisy start: ground-truth depth times ``exp(noise * n)``, n smooth unit Gaussian
+noise, with c~ parallel to the ray, so the start carries no surface orientation. The loss is the
+photometric loss of the bundled baseline (SSIM + L1 through the ground-truth poses; per-pixel
+minimum over the sources with auto-masking by default) plus, per variant, the prior terms with the
+paper's weights (0.2 L_cos, 2.0 L_pc, 0.5 L_lc) through :class:`plnet_plugin.PLNetPriors`. As in
+training, L_pc and L_lc use *pseudo* labels from the RGB target (Felzenszwalb superpixels and LSD
+lines, :func:`plnet_plugin.extract_superpixels`, :func:`plnet_plugin.extract_lines`); the variant
 ``pe+lc(exact)`` gives L_lc the scored ground-truth line pixels instead, to tell the loss's effect
 from the detector's coverage.
 

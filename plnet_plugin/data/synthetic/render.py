@@ -1,14 +1,14 @@
 """Ray-cast rendering of a synthetic room: colour, depth, plane ids and visible 3-D line segments.
 
 :class:`SyntheticScene` samples a room and a handheld trajectory from a seed and renders any frame
-on demand, with no disk access.  The centre ray of a pixel passes through the integer pixel position
-``((u - cx)/fx, (v - cy)/fy, 1)``; the returned depth is the camera z of its hit (not the ray
-length).  With ``supersample=s`` (odd) the colour is the mean linear radiance of s x s rays on a
-regular grid over the pixel's footprint, as a camera integrates light over its pixel area; depth,
-plane ids and lines stay those of the centre ray.  One ray per pixel (``s = 1``) aliases fine
-albedo patterns differently from view to view.  Shading is Lambertian (static point lights with inverse-square fall-off plus ambient, a
-view-independent darkening near the room's edges, no shadows, no specular), so a surface point has
-the same colour in every view.
+on demand, with no disk access.  The centre ray of a pixel passes through the integer pixel
+position ``((u - cx)/fx, (v - cy)/fy, 1)``; the returned depth is the camera z of its hit (not the
+ray length).  With ``supersample=s`` (odd) the colour is the mean linear radiance of s x s rays on
+a regular grid over the pixel's footprint, as a camera integrates light over its pixel area;
+depth, plane ids and lines stay those of the centre ray.  One ray per pixel (``s = 1``) aliases
+fine albedo patterns differently from view to view.  Shading is Lambertian (static point lights
+with inverse-square fall-off plus ambient, a view-independent darkening near the room's edges, no
+shadows, no specular), so a surface point has the same colour in every view.
 
 Rays are cast against the room (all pixels at once) and against every box, cylinder and sphere
 on the (object, pixel) pairs inside the object's conservative screen rectangle, then reduced to

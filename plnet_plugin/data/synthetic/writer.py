@@ -96,8 +96,8 @@ def write_synthetic_dataset(
         noise_std: Gaussian sensor noise on [0, 1] colours (0 keeps exact brightness constancy).
         supersample: rays per pixel along each axis, odd (default 3: the colour integrates 9 rays
             over the pixel's footprint, see :class:`SyntheticScene`); 1 casts one ray per pixel,
-            whose aliased textures raise the photometric error at the true depth and pose about
-            threefold (``docs/synthetic.md``).
+            whose aliased textures raise the photometric error at the true depth and pose 2.4-fold
+            at 96x128 (``docs/synthetic.md``).
         overwrite: re-render scenes that are already complete with the same parameters
             (by default they are kept, so calling this on first use is cheap the second time).
         workers: scenes rendered in parallel, one single-threaded process each (the files do not
