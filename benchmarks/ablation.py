@@ -3,8 +3,8 @@
 Trains rows b, d, e, f, h, j, l of PLNet's Table 3 with one budget, evaluates them on the held-out
 synthetic rooms with the pseudo and the exact instances, prints the tables and writes
 ``benchmarks/results/ablation_synthetic.{json,md}`` and ``ablation_synthetic_points.png``.
-All options are those of ``plnet ablate --help``. The committed run (14 runs of 800 steps, 45 min
-on 2 cores as two single-threaded processes, one per seed, sharing ``--work``)::
+All options are those of ``plnet ablate --help``. The committed run (14 runs of 800 steps on
+anti-aliased frames, about 50 min on 2 cores as two single-threaded processes sharing ``--work``)::
 
     python benchmarks/ablation.py --pose gt --disparity-range 0.5 20 --steps 800 --seeds 0 1
 

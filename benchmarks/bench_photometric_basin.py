@@ -128,7 +128,8 @@ def main() -> None:
     header = ("rays/px", "k", "blur", "flow px", "identity", "gt", "const", "rot only", "free pose", "gap closed")
     print(" | ".join(f"{h:>9}" for h in header))
     for r in results:
-        cells = ["-" if r["supersample"] is None else r["supersample"] ** 2, r["frame_step"], r["blur_sigma"], r["flow_px"], r["identity"], r["gt"], r["const"],
+        rays = "-" if r["supersample"] is None else r["supersample"] ** 2
+        cells = [rays, r["frame_step"], r["blur_sigma"], r["flow_px"], r["identity"], r["gt"], r["const"],
                  r["rotation_only"], r["free_pose"], r["gap_closed"]]
         print(" | ".join(f"{c:>9.4g}" if isinstance(c, float) else f"{c:>9}" for c in cells))
     report = {"results": results, "samples": args.samples, "free_pose_steps": args.steps,

@@ -100,7 +100,7 @@ def photometric_error_at_truth(seeds: list[int], height: int, width: int, supers
     """Mean photometric error (SSIM + L1, the training loss's per-pixel term) of frame t + k warped
     into frame t with the true depth, motion and K, over 3 targets per scene; and CPU ms per frame."""
     from plnet_plugin.baseline.photometric import photometric_error
-    from plnet_plugin.baseline.view_synthesis import warp_source
+    from plnet_plugin.baseline.view_synthesis import relative_motion, warp_source
 
     torch.set_num_threads(1)
     errors, cpu, frames = [], 0.0, 0
@@ -112,7 +112,7 @@ def photometric_error_at_truth(seeds: list[int], height: int, width: int, supers
                 a, b = scene.render(t), scene.render(t + k)
                 cpu, frames = cpu + time.process_time() - c0, frames + 2
                 image = [f["rgb"].permute(2, 0, 1)[None].float() / 255 for f in (a, b)]
-                motion = (torch.linalg.inv(b["pose"]) @ a["pose"]).float()[None]
+                motion = relative_motion(torch.stack([a["pose"], b["pose"]])[None].float())[:, 0]
                 warped, _ = warp_source(image[1], a["depth"][None, None], motion, a["K"].float()[None])
                 errors.append(float(photometric_error(warped, image[0]).mean()))
     return {"supersample": supersample, "frame_step": k, "error_at_truth": float(np.mean(errors)),

@@ -96,11 +96,11 @@ def _photometric_error_at_truth(scene: SyntheticScene, target: int, source: int)
     """The training loss's per-pixel error (SSIM + L1), mean over the image, of ``source`` warped
     into ``target`` with the true depth and motion."""
     from plnet_plugin.baseline.photometric import photometric_error
-    from plnet_plugin.baseline.view_synthesis import warp_source
+    from plnet_plugin.baseline.view_synthesis import relative_motion, warp_source
 
     a, b = scene.render(target), scene.render(source)
     image = lambda frame: frame["rgb"].permute(2, 0, 1)[None].float() / 255  # noqa: E731
-    motion = (torch.linalg.inv(b["pose"]) @ a["pose"]).float()[None]
+    motion = relative_motion(torch.stack([a["pose"], b["pose"]])[None].float())[:, 0]
     warped, _ = warp_source(image(b), a["depth"][None, None], motion, a["K"].float()[None])
     return photometric_error(warped, image(a)).mean().item()
 
