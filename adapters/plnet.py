@@ -21,7 +21,8 @@ hook                           what PLNet does there
 ``plnet_smoothness_loss``      ``L_cos`` on the modulated coefficients, ``w_smooth / 2^s``
                                (0.2 for ``--method plnet``), when ``smoothness == "planar"``
 ``plnet_extra_losses``         ``L_pc`` (``w_pc``, 2.0) and ``L_lc`` (``w_lc``, 0.5) on the
-                               camera points depth * rays of every trained scale
+                               camera points depth * rays of every trained scale, times
+                               ``consistency_warmup(step, prior_warmup)`` (1 by default)
 =============================  ==============================================================
 
 Any head works with ``L_pc`` / ``L_lc`` (Tab. 3 rows c, d use the disparity head); ``L_cos`` needs
@@ -100,20 +101,22 @@ def plnet_smoothness_loss(head, image, scale, config):
 
 
 @hookimpl
-def plnet_extra_losses(outputs, batch, scale, config):
+def plnet_extra_losses(outputs, batch, scale, config, step):
     if not uses_priors(config):
         return {}
     from plnet_plugin.losses.line import line_consistency
     from plnet_plugin.losses.plane import plane_consistency
+    from plnet_plugin.objective import consistency_warmup
 
     keysets = batch[KEYSETS]
+    ramp = consistency_warmup(step, config.prior_warmup)
     terms = {}
     if config.w_pc:
-        terms["L_pc"] = config.w_pc * plane_consistency(
+        terms["L_pc"] = ramp * config.w_pc * plane_consistency(
             outputs["points"], num_sets=config.num_plane_sets, keysets=keysets["plane"]
         )
     if config.w_lc:
-        terms["L_lc"] = config.w_lc * line_consistency(
+        terms["L_lc"] = ramp * config.w_lc * line_consistency(
             outputs["points"], num_sets=config.num_line_sets, keysets=keysets["line"]
         )
     return terms

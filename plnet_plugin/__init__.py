@@ -48,6 +48,7 @@ _EXPORTS: dict[str, str] = {
     # framework-free training-step API
     "PLNetPriors": "plnet_plugin.objective",
     "PriorWeights": "plnet_plugin.objective",
+    "consistency_warmup": "plnet_plugin.objective",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

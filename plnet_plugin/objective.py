@@ -69,6 +69,30 @@ class PriorWeights:
         return tuple(name for name in ("cos", "pc", "lc", "ssp") if getattr(self, name) > 0)
 
 
+def consistency_warmup(step: int, warmup_steps: int) -> float:
+    """Factor on the consistency weights (L_pc, L_lc) at optimiser ``step`` of a linear warm-up.
+
+    The paper switches its priors on from the first step (``warmup_steps = 0``, factor 1). With
+    ``warmup_steps = N > 0`` the factor rises linearly from 0 at step 0 to 1 at step N and stays
+    there, so the photometric loss shapes the depth before the consistency terms, whose trivial
+    minimiser is a single plane, can pull an untrained network flat (docs/experiments.md, 3.7).
+
+    Args:
+        step: optimiser steps completed before this one (0 on the first step).
+        warmup_steps: length N of the ramp; 0 turns the warm-up off.
+
+    Returns:
+        ``min(1, step / N)``, or 1.0 when N is 0.
+
+    Example:
+        >>> [consistency_warmup(s, 4) for s in (0, 1, 4, 9)]
+        [0.0, 0.25, 1.0, 1.0]
+    """
+    if step < 0 or warmup_steps < 0:
+        raise ValueError(f"step and warmup_steps must be >= 0, got {step} and {warmup_steps}")
+    return 1.0 if warmup_steps == 0 else min(1.0, step / warmup_steps)
+
+
 def _per_scale(value, name: str) -> dict[int, torch.Tensor]:
     """A tensor (scale 0) or a mapping {scale: tensor} -> {scale: tensor}."""
     if isinstance(value, torch.Tensor):

@@ -59,6 +59,29 @@ def test_ablation_rows_select_exactly_their_terms(tmp_path, video, flags, terms)
     assert ("plane_labels" in batch) == bool(trainer.cfg.w_pc or trainer.cfg.w_lc)
 
 
+def test_prior_warmup_ramps_the_consistency_terms_only(tmp_path, video):
+    cfg = tiny_config(tmp_path, video, method="plnet", augment=False, num_plane_sets=32, num_line_sets=16,
+                      prior_warmup=4)
+    trainer = Trainer(cfg)
+    batch = trainer.to_device(next(iter(trainer.make_loader(0, 0))))
+    trainer.pm.hook.plnet_on_batch(batch=batch, config=trainer.cfg, generator=trainer.generator)
+    terms = {}
+    for step in (0, 1, 4, 9):  # the same batch and keysets at several points of the schedule
+        trainer.step = step
+        with torch.no_grad():
+            terms[step] = {name: float(value) for name, value in trainer.compute_losses(batch)[1].items()}
+    full = terms[4]
+    assert full["L_pc"] > 0 and full["L_lc"] > 0
+    for name in ("L_pc", "L_lc"):
+        assert terms[0][name] == 0.0
+        assert terms[1][name] == pytest.approx(full[name] / 4, rel=1e-5)
+        assert terms[9][name] == pytest.approx(full[name], rel=1e-5)
+    for name in ("L_pe", "L_cos"):
+        assert terms[0][name] == pytest.approx(full[name], rel=1e-5) == pytest.approx(terms[9][name], rel=1e-5)
+    with pytest.raises(ValueError, match="prior_warmup"):
+        TrainConfig(prior_warmup=-1).resolve()
+
+
 def test_planar_smoothness_needs_the_planar_head(tmp_path, video):
     cfg = tiny_config(tmp_path, video, method="baseline", smoothness="planar")
     trainer = Trainer(cfg)

@@ -88,6 +88,8 @@ class TrainConfig:
     w_smooth: float | None = _opt(None, "smoothness weight at scale 0 (divided by 2^s)")
     w_pc: float | None = _opt(None, "plane consistency L_pc weight (0 = off)")
     w_lc: float | None = _opt(None, "line consistency L_lc weight (0 = off)")
+    prior_warmup: int = _opt(0, "steps over which w_pc and w_lc ramp linearly up from 0 (0 = on from the start, "
+                                "the paper)")
     num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
     prior_cache: bool = _opt(True, "read/write prior label maps next to the images")
@@ -160,6 +162,8 @@ class TrainConfig:
         if self.pose == "gt" and self.dataset != "synthetic":
             raise ValueError(f"pose='gt' needs ground-truth camera poses, which only dataset='synthetic' has "
                              f"(got dataset={self.dataset!r})")
+        if self.prior_warmup < 0:
+            raise ValueError(f"prior_warmup must be >= 0, got {self.prior_warmup}")
         if self.num_workers < 0:
             raise ValueError(f"num_workers must be >= 0, got {self.num_workers}")
 

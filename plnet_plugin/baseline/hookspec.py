@@ -147,7 +147,9 @@ def plnet_smoothness_loss(head: dict[str, Any], image: Any, scale: int, config: 
 
 
 @hookspec
-def plnet_extra_losses(outputs: dict[str, Any], batch: dict[str, Any], scale: int, config: Any) -> dict[str, Any]:
+def plnet_extra_losses(
+    outputs: dict[str, Any], batch: dict[str, Any], scale: int, config: Any, step: int
+) -> dict[str, Any]:
     """Additional loss terms of one scale (all implementations are called).
 
     Args:
@@ -155,6 +157,8 @@ def plnet_extra_losses(outputs: dict[str, Any], batch: dict[str, Any], scale: in
         batch: the batch on the device.
         scale: the decoder scale s.
         config: the resolved ``TrainConfig``.
+        step: optimiser steps completed before this one (0 on the first), for weight schedules
+            such as ``config.prior_warmup``. An implementation may leave it out of its signature.
 
     Returns:
         ``{name: weighted scalar}``; names must be unique across plugins.

@@ -369,7 +369,8 @@ class Trainer:
             if photometric is None or smooth is None:
                 what = "photometric" if photometric is None else f"smoothness {cfg.smoothness!r}"
                 raise ValueError(f"no plugin implements the {what} term; plugins: {plugin_names(self.pm)}")
-            for group in [photometric, smooth, *hook.plnet_extra_losses(outputs=out, batch=batch, scale=s, config=cfg)]:
+            extra = hook.plnet_extra_losses(outputs=out, batch=batch, scale=s, config=cfg, step=self.step)
+            for group in [photometric, smooth, *extra]:
                 for name, value in group.items():
                     if name in scale_terms:
                         raise ValueError(f"loss term {name!r} is returned by two hook implementations")
