@@ -58,6 +58,23 @@ def _row(row, seed, protocol, value):
     return {"row": row, "seed": seed, "protocol": protocol, **{m: value for m in ablation.METRICS}}
 
 
+def test_prior_warmup_reaches_only_the_rows_with_consistency_terms(tmp_path):
+    budget = AblationBudget(steps=7, seeds=(3,), prior_warmup=5)
+    warm = {row: train_config(ROWS[row], 3, budget, tmp_path, tmp_path / row, progress=False).prior_warmup
+            for row in ROWS}
+    assert warm == {"b": 0, "d": 5, "e": 0, "f": 0, "h": 5, "j": 5, "l": 5}
+
+
+def test_finished_runs_match_configs_that_add_a_field_at_its_default(tmp_path):
+    config = train_config(ROWS["l"], 0, AblationBudget(steps=7), tmp_path, tmp_path / "l", progress=False)
+    identity = {k: v for k, v in config.to_dict().items() if k not in ablation.DISPLAY_FIELDS}
+    older = {k: v for k, v in identity.items() if k != "prior_warmup"}  # stored before the field existed
+    assert ablation.same_run(identity, identity) and ablation.same_run(older, identity)
+    assert not ablation.same_run(older, {**identity, "prior_warmup": 400})
+    assert not ablation.same_run({**identity, "max_steps": 8}, identity)
+    assert not ablation.same_run({**identity, "removed_field": 1}, identity)
+
+
 def test_table_means_spread_and_relative_change():
     rows = [_row("b", 0, "exact", 0.2), _row("b", 1, "exact", 0.4), _row("l", 0, "exact", 0.15),
             _row("l", 0, "pseudo", 9.0)]
@@ -78,6 +95,8 @@ def test_budget_rejects_bad_values():
         AblationBudget(pose="imu")
     with pytest.raises(ValueError, match="disparity_range"):
         AblationBudget(disparity_range=(10.0, 0.1))
+    with pytest.raises(ValueError, match="prior_warmup"):
+        AblationBudget(prior_warmup=-5)
     with pytest.raises(ValueError, match="rows"):
         ablation.run_ablation(AblationBudget(), None, None, rows=("z",))
 

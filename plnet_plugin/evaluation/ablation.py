@@ -97,7 +97,9 @@ class AblationBudget:
         lr: Adam learning rate (the paper's 1e-4).
         seeds: training seeds; every row runs once per seed.
         train_scenes, train_frames: synthetic train split (scenes x frames per scene).
-        test_scenes, test_frames: synthetic test split (disjoint rooms).
+        test_scenes, test_frames: synthetic test split (disjoint rooms). 32 rooms x 10 frames: the
+            AbsRel of one row varies by up to 0.1 from room to room, and 4 rooms x 20 frames ranked
+            the heads differently from other held-out rooms (docs/experiments.md, 3.7).
         test_images: evaluate on the first N test frames (None = all).
         frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
         pose: ``"net"`` (the pose network, the paper's setting) or ``"gt"`` (the rendered camera
@@ -108,6 +110,8 @@ class AblationBudget:
             sigmoid's flat far end (depth = max everywhere); 0.5-20 m starts it at 1 m.
         data_seed: base seed of the rendered rooms.
         device: ``cpu``, ``cuda`` or ``auto``.
+        prior_warmup: ``TrainConfig.prior_warmup`` of the rows with L_pc or L_lc (0 = the paper:
+            the consistency terms are on from the first step); the other rows are unaffected.
         plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
             ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
             L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
@@ -121,14 +125,15 @@ class AblationBudget:
     seeds: tuple[int, ...] = (0, 1)
     train_scenes: int = 8
     train_frames: int = 120
-    test_scenes: int = 4
-    test_frames: int = 20
+    test_scenes: int = 32
+    test_frames: int = 10
     test_images: int | None = None
     frame_step: int | None = None
     pose: str = "net"
     disparity_range: tuple[float, float] = (0.1, 10.0)
     data_seed: int = 0
     device: str = "auto"
+    prior_warmup: int = 0
     plugins: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -145,6 +150,8 @@ class AblationBudget:
             raise ValueError(f"pose must be one of {POSE_SOURCES}, got {self.pose!r}")
         if self.frame_step is not None and self.frame_step < 1:
             raise ValueError(f"frame_step must be >= 1, got {self.frame_step!r}")
+        if self.prior_warmup < 0:
+            raise ValueError(f"prior_warmup must be >= 0, got {self.prior_warmup!r}")
         if not self.lr > 0:
             raise ValueError(f"lr must be > 0, got {self.lr!r}")
         self.seeds = tuple(int(s) for s in self.seeds)
@@ -170,7 +177,8 @@ def prepare_data(root: str | Path, budget: AblationBudget, progress: bool = True
 def train_config(overrides: dict, seed: int, budget: AblationBudget, data: Path, out: Path, progress: bool = True,
                  method: str = "plnet"):
     """The resolved TrainConfig of one run: ``method``'s preset, the budget, then ``overrides``
-    (and the budget's ``disparity_range`` when the head is the sigmoid disparity head)."""
+    (and the budget's ``disparity_range`` when the head is the sigmoid disparity head, its
+    ``prior_warmup`` when the run has L_pc or L_lc)."""
     from plnet_plugin.baseline.config import TrainConfig
 
     values = {"method": method, "dataset": "synthetic", "data": str(data), "out": str(out), "height": budget.height,
@@ -183,7 +191,21 @@ def train_config(overrides: dict, seed: int, budget: AblationBudget, data: Path,
     if config.head == "disparity":
         low, high = budget.disparity_range
         config = dataclasses.replace(config, min_depth=low, max_depth=high).resolve()
+    if config.w_pc or config.w_lc:
+        config = dataclasses.replace(config, prior_warmup=budget.prior_warmup).resolve()
     return config
+
+
+def same_run(stored: dict, identity: dict) -> bool:
+    """Whether a finished run's stored config ``stored`` is ``identity``. A field missing from
+    ``stored`` (added to TrainConfig after that run) matches when ``identity`` holds its default,
+    which is how the older code trained."""
+    from plnet_plugin.baseline.config import TrainConfig
+
+    defaults = {f.name: f.default for f in dataclasses.fields(TrainConfig) if f.default is not dataclasses.MISSING}
+    missing = {k: v for k, v in identity.items() if k not in stored}
+    return (all(k in defaults and defaults[k] == v for k, v in missing.items())
+            and all(identity.get(k, object()) == v for k, v in stored.items()))
 
 
 def train_run(config) -> Path:
@@ -194,7 +216,7 @@ def train_run(config) -> Path:
     checkpoint = out / "checkpoints" / "last.pt"
     done = out / "done.json"
     identity = {k: v for k, v in config.to_dict().items() if k not in DISPLAY_FIELDS}
-    if done.is_file() and checkpoint.is_file() and json.loads(done.read_text()) == identity:
+    if done.is_file() and checkpoint.is_file() and same_run(json.loads(done.read_text()), identity):
         return checkpoint
     Trainer(config).train()
     done.write_text(json.dumps(identity, indent=1) + "\n")
@@ -434,6 +456,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_budget_arguments(parser, defaults)
     parser.add_argument("--test-images", type=int, default=None, help="evaluate the first N test frames only")
     parser.add_argument("--device", default=defaults.device)
+    parser.add_argument("--prior-warmup", type=int, default=defaults.prior_warmup,
+                        help="steps over which L_pc and L_lc ramp up from 0 in the rows that have them "
+                             "(0 = the paper: on from the start)")
     parser.add_argument("--plugin", dest="plugins", action="append", default=[],
                         help="extra plugin module for every run (repeatable), e.g. gt_prior_labels")
     parser.add_argument("--note", default="", help="a remark stored with the results (e.g. 'smoke run')")
@@ -447,7 +472,7 @@ def main(args: argparse.Namespace) -> int:
                                 test_frames=args.test_frames, test_images=args.test_images,
                                 frame_step=args.frame_step, pose=args.pose,
                                 disparity_range=tuple(args.disparity_range), device=args.device,
-                                plugins=tuple(args.plugins))
+                                prior_warmup=args.prior_warmup, plugins=tuple(args.plugins))
     except ValueError as exc:
         print(f"plnet ablate: error: {exc}", file=sys.stderr)
         return 2
