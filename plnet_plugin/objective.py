@@ -76,6 +76,9 @@ def consistency_warmup(step: int, warmup_steps: int) -> float:
     ``warmup_steps = N > 0`` the factor rises linearly from 0 at step 0 to 1 at step N and stays
     there, so the photometric loss shapes the depth before the consistency terms, whose trivial
     minimiser is a single plane, can pull an untrained network flat (docs/experiments.md, 3.7).
+    The bundled trainer applies it through ``TrainConfig.prior_warmup``; a custom loop with
+    :class:`PLNetPriors` weights its terms itself, e.g.
+    ``terms["loss/cos"] + consistency_warmup(step, N) * (terms["loss/pc"] + terms["loss/lc"])``.
 
     Args:
         step: optimiser steps completed before this one (0 on the first step).

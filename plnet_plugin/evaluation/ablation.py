@@ -28,11 +28,12 @@ Outputs (in ``--out``, default ``benchmarks/results``): ``ablation_synthetic.jso
 and ``ablation_synthetic_points.png`` (predicted point clouds of rows b and l beside the ground
 truth, when matplotlib is installed). Example::
 
-    plnet ablate --pose gt --disparity-range 0.5 20 --steps 800 --seeds 0 1 --out benchmarks/results
-    plnet ablate --steps 800 --seeds 0 1 --out /tmp/ablation_pose_net    # the paper's pose network
+    plnet ablate --pose gt --disparity-range 0.5 20 --prior-warmup 400 --steps 800 --seeds 0 1 2 3
+    plnet ablate --steps 800 --seeds 0 1 --out /tmp/ablation_pose_net    # the paper's pose network and schedule
 
-The committed run is the first (docs/experiments.md explains why the control ``--pose gt``; a
-reference row ``const``, a constant depth map, is evaluated beside the trained rows).
+The committed run is the first. docs/experiments.md explains the control ``--pose gt`` and the
+warm-up of L_pc and L_lc (``--prior-warmup``). A reference row ``const``, a constant depth map,
+is evaluated beside the trained rows.
 """
 
 from __future__ import annotations
@@ -97,8 +98,8 @@ class AblationBudget:
         lr: Adam learning rate (the paper's 1e-4).
         seeds: training seeds; every row runs once per seed.
         train_scenes, train_frames: synthetic train split (scenes x frames per scene).
-        test_scenes, test_frames: synthetic test split (disjoint rooms). 32 rooms x 10 frames: the
-            AbsRel of one row varies by up to 0.1 from room to room, and 4 rooms x 20 frames ranked
+        test_scenes, test_frames: synthetic test split (disjoint rooms). 32 rooms x 10 frames: one
+            run's AbsRel ranges from 0.07 to 0.37 between rooms, and 4 rooms x 20 frames ranked
             the heads differently from other held-out rooms (docs/experiments.md, 3.7).
         test_images: evaluate on the first N test frames (None = all).
         frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
