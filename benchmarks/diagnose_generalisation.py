@@ -21,21 +21,11 @@ import json
 from pathlib import Path
 
 import torch
+from diagnose_planar_head import split_batch  # a sibling script: benchmarks/ is on sys.path
 
 from plnet_plugin.baseline.checkpoint import load_depth_model
-from plnet_plugin.data.sequence import SyntheticIndoor
 from plnet_plugin.data.synthetic.writer import write_synthetic_dataset
 from plnet_plugin.metrics.depth import depth_errors_per_image
-
-
-def split_batch(root: Path, split: str, height: int, width: int, every: int) -> dict:
-    """Colour, K, depth and room index of every ``every``-th frame of one split."""
-    dataset = SyntheticIndoor(root, split, height=height, width=width, frames=1)
-    samples = [dataset[i] for i in range(0, len(dataset), every)]
-    batch = torch.utils.data.default_collate([{k: s[k] for k in ("color", "K", "depth_gt")} for s in samples])
-    batch["color"] = batch["color"][:, 0] if batch["color"].ndim == 5 else batch["color"]
-    batch["room"] = [Path(s["image_path"]).parts[-3] for s in samples]
-    return batch
 
 
 def abs_rel(model: torch.nn.Module, batch: dict, chunk: int = 40) -> torch.Tensor:

@@ -24,11 +24,13 @@ from plnet_plugin.data.sequence import SyntheticIndoor
 from plnet_plugin.geometry import pixel_rays
 
 
-def test_batch(data: Path, height: int, width: int, every: int) -> dict:
-    dataset = SyntheticIndoor(data, "test", height=height, width=width, frames=1)
-    picks = range(0, len(dataset), every)
-    batch = torch.utils.data.default_collate([{k: dataset[i][k] for k in ("color", "K", "depth_gt")} for i in picks])
+def split_batch(root: Path, split: str, height: int, width: int, every: int) -> dict:
+    """Colour, K, depth and room name of every ``every``-th frame of one split of a synthetic root."""
+    dataset = SyntheticIndoor(root, split, height=height, width=width, frames=1)
+    samples = [dataset[i] for i in range(0, len(dataset), every)]
+    batch = torch.utils.data.default_collate([{k: s[k] for k in ("color", "K", "depth_gt")} for s in samples])
     batch["color"] = batch["color"][:, 0] if batch["color"].ndim == 5 else batch["color"]
+    batch["room"] = [Path(s["image_path"]).parts[-3] for s in samples]
     return batch
 
 
@@ -64,7 +66,7 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=4, help="use every N-th test image (default: 4)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/planar_head_diagnosis.json"))
     args = parser.parse_args()
-    batch = test_batch(args.data, args.height, args.width, args.every)
+    batch = split_batch(args.data, "test", args.height, args.width, args.every)
     rows = [diagnose(run, batch) for run in args.runs]
     print(f"{'run':>24} {'AbsRel':>7} {'log-depth std':>13} {'(gt)':>6} {'|c~| med':>8} {'cos q10/50/90':>16} {'cos<0':>6}")
     for r in rows:
