@@ -21,7 +21,9 @@ import json
 from pathlib import Path
 
 import torch
-from diagnose_planar_head import split_batch  # a sibling script: benchmarks/ is on sys.path
+
+# a sibling script: benchmarks/ is on sys.path when this one runs
+from diagnose_planar_head import split_batch
 
 from plnet_plugin.baseline.checkpoint import load_depth_model
 from plnet_plugin.data.synthetic.writer import write_synthetic_dataset
