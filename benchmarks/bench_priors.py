@@ -1,7 +1,7 @@
 """Prior extraction benchmark: speed vs the reference pipeline, superpixel and LSD calibration.
 
 Three tables on two sets of 288x384 indoor pictures: ``room``, the flat-shaded rooms with known
-edges of ``tests/test_priors_scenes.room_image``, and ``rendered``, frames of the embedded synthetic
+edges of ``plnet_plugin.experiments.room_images.room_image``, and ``rendered``, frames of the embedded synthetic
 video generator (``plnet_plugin.data.synthetic.SyntheticScene``: textured floors, furniture, windows,
 Lambertian lighting; skipped with a note when that module is not installed):
 
@@ -40,6 +40,7 @@ import cv2
 import numpy as np
 import torch
 
+from plnet_plugin.experiments.room_images import region_overlap, room_image
 from plnet_plugin.priors.lines import (
     detect_segments,
     extract_lines,
@@ -48,8 +49,6 @@ from plnet_plugin.priors.lines import (
 )
 from plnet_plugin.priors.superpixels import extract_superpixels, relabel_by_area
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_priors_scenes import region_overlap, room_image
 
 
 def pictures(source: str, seeds: range, noise: float, height: int = 288, width: int = 384) -> list[np.ndarray]:

@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from test_priors_scenes import room_image
+from plnet_plugin.experiments.room_images import room_image
 
 from plnet_plugin.cli import main as plnet
 from plnet_plugin.priors import cache

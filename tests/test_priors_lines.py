@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_priors_scenes import room_image
+from plnet_plugin.experiments.room_images import room_image
 
 import plnet_plugin as pp
 import plnet_plugin.priors.lines as lines_module

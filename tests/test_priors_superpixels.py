@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from test_priors_scenes import region_overlap, room_image
+from plnet_plugin.experiments.room_images import region_overlap, room_image
 
 import plnet_plugin as pp
 from plnet_plugin.priors.superpixels import relabel_by_area
