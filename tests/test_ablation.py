@@ -1,13 +1,17 @@
 """The Table 3 ablation runner (plnet ablate): row definitions, tables, and a one-step run."""
 
+import dataclasses
 import json
 import math
+from pathlib import Path
 
 import pytest
 
+from plnet_plugin import cli
 from plnet_plugin.baseline.config import TrainConfig
-from plnet_plugin.evaluation import ablation
-from plnet_plugin.evaluation.ablation import ROWS, AblationBudget, format_table, relative_change, train_config
+from plnet_plugin.experiments import ablation, runs
+from plnet_plugin.experiments.budget import AblationBudget, DemoBudget
+from plnet_plugin.experiments.rows import METRICS, ROWS, format_table, relative_change
 
 #: Table 3: row -> (head, smoothness, L_pc on, L_lc on)
 TABLE3 = {
@@ -26,7 +30,7 @@ def test_rows_are_table3_through_the_trainer_config(tmp_path):
     plnet = TrainConfig(method="plnet").resolve()
     assert set(ROWS) == set(TABLE3)
     for row, (head, smoothness, pc, lc) in TABLE3.items():
-        cfg = train_config(ROWS[row], 3, budget, tmp_path, tmp_path / row, progress=False)
+        cfg = ablation.row_config(row, 3, budget, tmp_path, tmp_path / row, progress=False)
         assert (cfg.head, cfg.smoothness, cfg.w_pc > 0, cfg.w_lc > 0) == (head, smoothness, pc, lc), row
         assert cfg.photometric == "sum" and cfg.max_steps == 7 and cfg.seed == 3, row
         assert (cfg.height, cfg.width, cfg.batch_size, cfg.lr) == (96, 128, 4, 1e-4), row
@@ -38,41 +42,54 @@ def test_rows_are_table3_through_the_trainer_config(tmp_path):
             assert cfg.w_smooth == 0.001  # L_ds, Tab. 3
         if smoothness == "planar":
             assert cfg.w_smooth == plnet.w_smooth == 0.2
-    full = train_config(ROWS["l"], 0, budget, tmp_path, tmp_path / "l", progress=False)
+    full = ablation.row_config("l", 0, budget, tmp_path, tmp_path / "l", progress=False)
     for name in ("head", "smoothness", "w_smooth", "w_pc", "w_lc", "photometric", "modulation", "pose"):
         assert getattr(full, name) == getattr(plnet, name), name  # row (l) is the PLNet preset
     assert (full.min_depth, full.max_depth) == (0.1, 10.0)
     control = AblationBudget(steps=7, seeds=(3,), pose="gt", frame_step=3, disparity_range=(0.5, 20))
-    cfg = train_config(ROWS["b"], 3, control, tmp_path, tmp_path / "gt", progress=False)
+    cfg = ablation.row_config("b", 3, control, tmp_path, tmp_path / "gt", progress=False)
     assert (cfg.pose, cfg.frame_step, cfg.min_depth, cfg.max_depth) == ("gt", 3, 0.5, 20.0)
-    planar = train_config(ROWS["l"], 3, control, tmp_path, tmp_path / "gt", progress=False)
+    planar = ablation.row_config("l", 3, control, tmp_path, tmp_path / "gt", progress=False)
     assert (planar.min_depth, planar.max_depth) == (0.1, 10.0)  # the planar head is unbounded, as PLNet's
-    baseline = train_config({}, 3, control, tmp_path, tmp_path / "gt", progress=False, method="baseline")
+    baseline = runs.train_config({}, 3, control, tmp_path, tmp_path / "gt", progress=False, method="baseline")
     assert (baseline.head, baseline.min_depth) == ("disparity", 0.5)
     assert full.plugins == [] and cfg.plugins == []
     oracle = AblationBudget(steps=7, seeds=(3,), pose="gt", plugins=["gt_prior_labels"])
-    assert train_config(ROWS["l"], 3, oracle, tmp_path, tmp_path / "o", progress=False).plugins == ["gt_prior_labels"]
+    assert ablation.row_config("l", 3, oracle, tmp_path, tmp_path / "o", progress=False).plugins == ["gt_prior_labels"]
 
 
 def _row(row, seed, protocol, value):
-    return {"row": row, "seed": seed, "protocol": protocol, **{m: value for m in ablation.METRICS}}
+    return {"row": row, "seed": seed, "protocol": protocol, **{m: value for m in METRICS}}
 
 
 def test_prior_warmup_reaches_only_the_rows_with_consistency_terms(tmp_path):
     budget = AblationBudget(steps=7, seeds=(3,), prior_warmup=5)
-    warm = {row: train_config(ROWS[row], 3, budget, tmp_path, tmp_path / row, progress=False).prior_warmup
+    warm = {row: ablation.row_config(row, 3, budget, tmp_path, tmp_path / row, progress=False).prior_warmup
             for row in ROWS}
     assert warm == {"b": 0, "d": 5, "e": 0, "f": 0, "h": 5, "j": 5, "l": 5}
 
 
-def test_finished_runs_match_configs_that_add_a_field_at_its_default(tmp_path):
-    config = train_config(ROWS["l"], 0, AblationBudget(steps=7), tmp_path, tmp_path / "l", progress=False)
-    identity = {k: v for k, v in config.to_dict().items() if k not in ablation.DISPLAY_FIELDS}
-    older = {k: v for k, v in identity.items() if k != "prior_warmup"}  # stored before the field existed
-    assert ablation.same_run(identity, identity) and ablation.same_run(older, identity)
-    assert not ablation.same_run(older, {**identity, "prior_warmup": 400})
-    assert not ablation.same_run({**identity, "max_steps": 8}, identity)
-    assert not ablation.same_run({**identity, "removed_field": 1}, identity)
+def test_a_finished_run_is_reused_only_for_the_same_config(tmp_path, monkeypatch):
+    trained = []
+
+    class Recorder:
+        def __init__(self, config):
+            trained.append(config)
+
+        def train(self):
+            (Path(trained[-1].out) / "checkpoints").mkdir(parents=True, exist_ok=True)
+            (Path(trained[-1].out) / "checkpoints" / "last.pt").write_bytes(b"new")
+
+    monkeypatch.setattr("plnet_plugin.baseline.trainer.Trainer", Recorder)
+    config = ablation.row_config("l", 0, AblationBudget(steps=7), tmp_path, tmp_path / "l", progress=False)
+    checkpoint = runs.train_run(config)
+    assert len(trained) == 1 and checkpoint.read_bytes() == b"new"
+    assert json.loads((tmp_path / "l" / "done.json").read_text()) == runs.run_identity(config)
+    checkpoint.write_bytes(b"finished")
+    shown = dataclasses.replace(config, progress=True, log_every=1)  # display fields only
+    assert runs.train_run(shown) == checkpoint and len(trained) == 1 and checkpoint.read_bytes() == b"finished"
+    runs.train_run(dataclasses.replace(config, max_steps=8))
+    assert len(trained) == 2 and checkpoint.read_bytes() == b"new"
 
 
 def test_table_means_spread_and_relative_change():
@@ -99,6 +116,24 @@ def test_budget_rejects_bad_values():
         AblationBudget(prior_warmup=-5)
     with pytest.raises(ValueError, match="rows"):
         ablation.run_ablation(AblationBudget(), None, None, rows=("z",))
+    with pytest.raises(ValueError, match="width"):
+        DemoBudget(width=100)
+    with pytest.raises(ValueError, match="steps"):
+        DemoBudget(steps=0)
+
+
+def test_plnet_ablate_records_the_command_as_typed(monkeypatch, capsys):
+    calls = []
+
+    def run_ablation(budget, out, work, rows, progress, command, note):
+        calls.append((budget, rows, command, note))
+        return {"rows": [], "seconds": {"total": 0.0}}
+
+    monkeypatch.setattr(ablation, "run_ablation", run_ablation)
+    assert cli.main(["ablate", "--steps", "3", "--rows", "b", "l", "--note", "two words", "--no-progress"]) == 0
+    (budget, rows, command, note), = calls
+    assert command == "plnet ablate --steps 3 --rows b l --note 'two words' --no-progress"
+    assert (budget.steps, rows, note) == (3, ("b", "l"), "two words")
 
 
 @pytest.mark.slow
@@ -112,7 +147,7 @@ def test_one_step_ablation_writes_the_issue_schema(tmp_path):
     rows = ("const", "b", "l")
     assert {(r["row"], r["protocol"]) for r in saved["rows"]} == {(r, p) for r in rows for p in ("pseudo", "exact")}
     for row in saved["rows"]:
-        assert set(ablation.METRICS) | {"row", "seed", "protocol"} <= set(row)
+        assert set(METRICS) | {"row", "seed", "protocol"} <= set(row)
         assert row["seed"] == (None if row["row"] == "const" else 0)
         assert 0 < row["abs_rel"] < 10 and 0 <= row["a1"] <= 1
     exact = {r["row"]: r for r in saved["rows"] if r["protocol"] == "exact"}

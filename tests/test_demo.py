@@ -6,7 +6,7 @@ import math
 import pytest
 
 from plnet_plugin import cli
-from plnet_plugin.evaluation import demo
+from plnet_plugin.experiments import demo
 
 TINY = ["--steps", "1", "--height", "64", "--width", "96", "--batch-size", "2", "--train-scenes", "1",
         "--train-frames", "13", "--test-scenes", "1", "--test-frames", "2", "--device", "cpu", "--no-progress"]

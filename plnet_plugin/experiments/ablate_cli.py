@@ -1,0 +1,56 @@
+"""``plnet ablate``: the paper's Table 3 ablation on the synthetic benchmark.
+
+A thin command line over :func:`plnet_plugin.experiments.ablation.run_ablation`: the flags build an
+:class:`~plnet_plugin.experiments.budget.AblationBudget`, the results go to ``--out`` (default
+``benchmarks/results``) and the runs and data to ``--work``. Example::
+
+    plnet ablate --pose gt --disparity-range 0.5 20 --prior-warmup 400 --steps 800 --seeds 0 1 2 3
+    plnet ablate --steps 800 --seeds 0 1 --out /tmp/ablation_pose_net    # the paper's pose network and schedule
+
+The committed run is the first. docs/experiments.md explains the control ``--pose gt`` and the
+warm-up of L_pc and L_lc (``--prior-warmup``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from plnet_plugin.experiments.budget import AblationBudget, add_budget_arguments, budget_arguments
+from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, format_table
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    defaults = AblationBudget()
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results"), help="where the results go")
+    parser.add_argument("--work", type=Path, default=Path("runs/ablation"), help="data and run folders")
+    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), help="Table 3 rows to run")
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(defaults.seeds), help="training seeds")
+    add_budget_arguments(parser, defaults)
+    parser.add_argument("--test-images", type=int, default=None, help="evaluate the first N test frames only")
+    parser.add_argument("--device", default=defaults.device)
+    parser.add_argument("--prior-warmup", type=int, default=defaults.prior_warmup,
+                        help="steps over which L_pc and L_lc ramp up from 0 in the rows that have them "
+                             "(0 = the paper: on from the start)")
+    parser.add_argument("--plugin", dest="plugins", action="append", default=[],
+                        help="extra plugin module for every run (repeatable), e.g. gt_prior_labels")
+    parser.add_argument("--note", default="", help="a remark stored with the results (e.g. 'smoke run')")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the ablation of ``args``; ``args.command_line`` (the command as typed) is recorded."""
+    from plnet_plugin.experiments.ablation import run_ablation
+
+    try:
+        budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
+                                device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins))
+    except ValueError as exc:
+        print(f"plnet ablate: error: {exc}", file=sys.stderr)
+        return 2
+    report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
+                          getattr(args, "command_line", ""), args.note)
+    for protocol in PROTOCOLS:
+        print(f"\n{protocol} instances\n{format_table(report['rows'], protocol)}")
+    print(f"\nwrote {args.out / 'ablation_synthetic.json'} ({report['seconds']['total']:.0f} s)")
+    return 0

@@ -1,0 +1,171 @@
+"""The training budgets of the experiments and the command-line flags they share.
+
+:class:`AblationBudget` (``plnet ablate``) and :class:`DemoBudget` (``plnet demo``) fix what every
+run of an experiment is trained and evaluated with: steps, resolution, batch, learning rate, the
+synthetic splits, the camera motion and the device. The ablation adds several seeds, a warm-up of
+the consistency terms and extra plugins; the demo trains one seed.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+from plnet_plugin.baseline.config import POSE_SOURCES
+
+
+def check_budget(budget) -> None:
+    """Validate the fields of a budget in place (``seeds``/``plugins`` to tuples, ranges to floats).
+
+    Raises:
+        ValueError: a count below 1, a size that is not a positive multiple of 32, an unknown
+            pose source, a bad frame step, learning rate, warm-up or disparity range, no seeds.
+    """
+    for name in ("steps", "batch_size", "train_scenes", "train_frames", "test_scenes", "test_frames"):
+        if int(getattr(budget, name)) < 1:
+            raise ValueError(f"{name} must be >= 1, got {getattr(budget, name)!r}")
+    for name in ("height", "width"):
+        value = getattr(budget, name)
+        if value < 32 or value % 32:
+            raise ValueError(f"{name} must be a positive multiple of 32, got {value!r}")
+    if hasattr(budget, "seeds"):
+        if not budget.seeds:
+            raise ValueError("seeds must not be empty")
+        budget.seeds = tuple(int(s) for s in budget.seeds)
+    if budget.pose not in POSE_SOURCES:
+        raise ValueError(f"pose must be one of {POSE_SOURCES}, got {budget.pose!r}")
+    if budget.frame_step is not None and budget.frame_step < 1:
+        raise ValueError(f"frame_step must be >= 1, got {budget.frame_step!r}")
+    if getattr(budget, "prior_warmup", 0) < 0:
+        raise ValueError(f"prior_warmup must be >= 0, got {budget.prior_warmup!r}")
+    if not budget.lr > 0:
+        raise ValueError(f"lr must be > 0, got {budget.lr!r}")
+    low, high = (float(v) for v in budget.disparity_range)
+    if not 0 < low < high:
+        raise ValueError(f"disparity_range must be 0 < min < max, got {budget.disparity_range!r}")
+    budget.disparity_range = (low, high)
+    if hasattr(budget, "plugins"):
+        budget.plugins = tuple(str(p) for p in budget.plugins)
+
+
+@dataclass
+class AblationBudget:
+    """The fixed budget every row of the ablation is trained with (defaults: the full run on 2 CPU cores).
+
+    Attributes:
+        steps: optimiser steps per run.
+        height, width: training and evaluation resolution (multiples of 32).
+        batch_size: images per step.
+        lr: Adam learning rate (the paper's 1e-4).
+        seeds: training seeds; every row runs once per seed.
+        train_scenes, train_frames: synthetic train split (scenes x frames per scene).
+        test_scenes, test_frames: synthetic test split (disjoint rooms). 32 rooms x 10 frames: one
+            run's AbsRel ranges from 0.07 to 0.37 between rooms, and 4 rooms x 20 frames ranked
+            the heads differently from other held-out rooms (docs/experiments.md).
+        test_images: evaluate on the first N test frames (None = all).
+        frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
+        pose: ``"net"`` (the pose network, the paper's setting) or ``"gt"`` (the rendered camera
+            motion: a control that isolates what the depth terms do, see docs/experiments.md).
+        disparity_range: (min, max) depth of the sigmoid disparity head of rows (b) and (d)
+            (Monodepth2's 0.1-10 m by default). With ``pose="gt"`` depth is metric and that range
+            starts the head at 0.19 m, 15x nearer than the rooms, where a seed can slide into the
+            sigmoid's flat far end (depth = max everywhere); 0.5-20 m starts it at 1 m.
+        data_seed: base seed of the rendered rooms.
+        device: ``cpu``, ``cuda`` or ``auto``.
+        prior_warmup: ``TrainConfig.prior_warmup`` of the rows with L_pc or L_lc (0 = the paper:
+            the consistency terms are on from the first step); the other rows are unaffected.
+        plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
+            ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
+            L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
+    """
+
+    steps: int = 800
+    height: int = 96
+    width: int = 128
+    batch_size: int = 4
+    lr: float = 1e-4
+    seeds: tuple[int, ...] = (0, 1)
+    train_scenes: int = 8
+    train_frames: int = 120
+    test_scenes: int = 32
+    test_frames: int = 10
+    test_images: int | None = None
+    frame_step: int | None = None
+    pose: str = "net"
+    disparity_range: tuple[float, float] = (0.1, 10.0)
+    data_seed: int = 0
+    device: str = "auto"
+    prior_warmup: int = 0
+    plugins: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        check_budget(self)
+
+
+@dataclass
+class DemoBudget:
+    """The budget of ``plnet demo``: one seed, a small train split and two test rooms.
+
+    docs/experiments.md gives the measured time of the defaults.
+
+    Attributes:
+        steps: optimiser steps per method.
+        height, width: training and evaluation resolution (multiples of 32).
+        batch_size: images per step.
+        lr: Adam learning rate (the paper's 1e-4).
+        seed: the training seed of both methods.
+        train_scenes, train_frames: synthetic train split (scenes x frames per scene).
+        test_scenes, test_frames: synthetic test split (disjoint rooms).
+        frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
+        pose: ``"net"`` (the pose network) or ``"gt"`` (the rendered camera motion).
+        disparity_range: (min, max) depth of the baseline's sigmoid disparity head.
+        data_seed: base seed of the rendered rooms.
+        device: ``cpu``, ``cuda`` or ``auto``.
+    """
+
+    steps: int = 250
+    height: int = 96
+    width: int = 128
+    batch_size: int = 4
+    lr: float = 1e-4
+    seed: int = 0
+    train_scenes: int = 4
+    train_frames: int = 60
+    test_scenes: int = 2
+    test_frames: int = 10
+    frame_step: int | None = None
+    pose: str = "net"
+    disparity_range: tuple[float, float] = (0.1, 10.0)
+    data_seed: int = 0
+    device: str = "auto"
+
+    def __post_init__(self) -> None:
+        check_budget(self)
+
+
+def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudget | DemoBudget) -> None:
+    """The flags of a training budget shared by ``plnet ablate`` and ``plnet demo``."""
+    parser.add_argument("--steps", type=int, default=defaults.steps, help="optimiser steps per run")
+    parser.add_argument("--height", type=int, default=defaults.height)
+    parser.add_argument("--width", type=int, default=defaults.width)
+    parser.add_argument("--batch-size", type=int, default=defaults.batch_size)
+    parser.add_argument("--lr", type=float, default=defaults.lr)
+    parser.add_argument("--train-scenes", type=int, default=defaults.train_scenes)
+    parser.add_argument("--train-frames", type=int, default=defaults.train_frames)
+    parser.add_argument("--test-scenes", type=int, default=defaults.test_scenes)
+    parser.add_argument("--test-frames", type=int, default=defaults.test_frames)
+    parser.add_argument("--frame-step", type=int, default=defaults.frame_step,
+                        help="k, source frames at t - k and t + k (default: the synthetic preset, 5)")
+    parser.add_argument("--pose", choices=POSE_SOURCES, default=defaults.pose,
+                        help="camera motion: the pose network (paper) or the rendered ground truth (control)")
+    parser.add_argument("--disparity-range", type=float, nargs=2, default=defaults.disparity_range,
+                        metavar=("MIN", "MAX"), help="depth range (m) of the sigmoid disparity head (rows b, d)")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+
+
+def budget_arguments(args: argparse.Namespace) -> dict:
+    """The values of :func:`add_budget_arguments`' flags, as budget fields."""
+    return {"steps": args.steps, "height": args.height, "width": args.width, "batch_size": args.batch_size,
+            "lr": args.lr, "train_scenes": args.train_scenes, "train_frames": args.train_frames,
+            "test_scenes": args.test_scenes, "test_frames": args.test_frames, "frame_step": args.frame_step,
+            "pose": args.pose, "disparity_range": tuple(args.disparity_range)}

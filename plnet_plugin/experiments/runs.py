@@ -1,0 +1,132 @@
+"""One experiment run: its data, its training config, the run cache, and its evaluation.
+
+A run's folder holds ``checkpoints/last.pt`` and ``done.json``, the config it was trained with
+(less :data:`DISPLAY_FIELDS`). :func:`train_run` keeps a finished run whose ``done.json`` equals
+the config asked for and trains anything else, so an interrupted experiment continues where it
+stopped and several processes can share one ``--work`` folder (each with other ``--rows`` or
+``--seeds``), the last one evaluating everything.
+
+The budget arguments are an :class:`~plnet_plugin.experiments.budget.AblationBudget` or a
+:class:`~plnet_plugin.experiments.budget.DemoBudget`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import torch
+
+#: TrainConfig fields that do not change what a run computes (ignored when reusing a finished run)
+DISPLAY_FIELDS = ("progress", "log_every", "tensorboard")
+
+
+def prepare_data(root: str | Path, budget, progress: bool = True) -> Path:
+    """Render the synthetic train and test splits into ``root`` (kept when already complete)."""
+    from plnet_plugin.data.synthetic.writer import write_synthetic_dataset
+
+    root = Path(root)
+    for split, scenes, frames in (("train", budget.train_scenes, budget.train_frames),
+                                  ("test", budget.test_scenes, budget.test_frames)):
+        write_synthetic_dataset(root, split, scenes=scenes, frames=frames, height=budget.height, width=budget.width,
+                                seed=budget.data_seed, progress=progress)
+    return root
+
+
+def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, progress: bool = True,
+                 method: str = "plnet", prior_warmup: int = 0, plugins: tuple[str, ...] = ()):
+    """The resolved TrainConfig of one run: ``method``'s preset, the budget, then ``overrides``
+    (and the budget's ``disparity_range`` when the head is the sigmoid disparity head,
+    ``prior_warmup`` when the run has L_pc or L_lc); ``plugins`` are registered in the run."""
+    from plnet_plugin.baseline.config import TrainConfig
+
+    values = {"method": method, "dataset": "synthetic", "data": str(data), "out": str(out), "height": budget.height,
+              "width": budget.width, "batch_size": budget.batch_size, "lr": budget.lr, "max_steps": budget.steps,
+              "lr_decay_epochs": [], "seed": seed, "device": budget.device, "progress": progress,
+              "save_every": budget.steps, "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step,
+              "pose": budget.pose, "plugins": list(plugins)}
+    values.update(overrides)
+    config = TrainConfig(**values).resolve()
+    if config.head == "disparity":
+        low, high = budget.disparity_range
+        config = dataclasses.replace(config, min_depth=low, max_depth=high).resolve()
+    if config.w_pc or config.w_lc:
+        config = dataclasses.replace(config, prior_warmup=prior_warmup).resolve()
+    return config
+
+
+def run_identity(config) -> dict:
+    """What identifies a run in the cache: its config less :data:`DISPLAY_FIELDS`."""
+    return {k: v for k, v in config.to_dict().items() if k not in DISPLAY_FIELDS}
+
+
+def train_run(config) -> Path:
+    """Train one config (or keep a finished run of the same config); returns its last checkpoint."""
+    from plnet_plugin.baseline.trainer import Trainer
+
+    out = Path(config.out)
+    checkpoint = out / "checkpoints" / "last.pt"
+    done = out / "done.json"
+    identity = run_identity(config)
+    if done.is_file() and checkpoint.is_file() and json.loads(done.read_text()) == identity:
+        return checkpoint
+    Trainer(config).train()
+    done.write_text(json.dumps(identity, indent=1) + "\n")
+    return checkpoint
+
+
+def test_dataset(data: Path, budget):
+    """The held-out synthetic test split at the budget's resolution (frames=1), ordered by frame
+    number and then room, so that the first images (the figures, ``test_images``) span the rooms."""
+    from torch.utils.data import Subset
+
+    from plnet_plugin.data.sequence import SyntheticIndoor
+
+    dataset = SyntheticIndoor(data, "test", height=budget.height, width=budget.width, frames=1)
+    order = sorted(range(len(dataset)), key=lambda i: dataset.target(i)[::-1])
+    return Subset(dataset, order)
+
+
+def evaluate_checkpoint(checkpoint: Path, data: Path, budget, progress: bool = True, examples: int = 0,
+                        prior_cache: Path | None = None, max_images: int | None = None) -> dict:
+    """``evaluate_model`` of a checkpoint on the first ``max_images`` (None: all) test images under
+    the ``synthetic`` protocol."""
+    from plnet_plugin.baseline.checkpoint import load_depth_model
+    from plnet_plugin.baseline.trainer import resolve_device
+    from plnet_plugin.evaluation.evaluate import evaluate_model
+
+    device = resolve_device(budget.device)
+    model, _ = load_depth_model(checkpoint, map_location=device)
+    return evaluate_model(model, test_dataset(data, budget), device=device, protocol="synthetic",
+                          max_images=max_images, progress=progress, examples=examples,
+                          prior_cache=prior_cache)
+
+
+class ConstantDepth(torch.nn.Module):
+    """The untrained reference: the same depth at every pixel (median scaling makes its value moot).
+
+    Its points X = c p all lie on the plane Z = c, so it scores perfect flatness (and straightness up
+    to the width of the line rasters) with no depth at all: a trained row must beat its ``rel``
+    before its structure numbers mean anything.
+    """
+
+    def __init__(self, height: int, width: int):
+        super().__init__()
+        self.height, self.width = int(height), int(width)
+
+    def forward(self, image: torch.Tensor, K: torch.Tensor) -> dict[int, dict[str, torch.Tensor]]:
+        ones = image.new_ones(image.shape[0], 1, *image.shape[-2:])
+        return {0: {"depth": ones, "disp": ones}}
+
+
+def evaluate_reference(data: Path, budget, progress: bool = True, prior_cache: Path | None = None,
+                       max_images: int | None = None) -> dict:
+    """``evaluate_model`` of :class:`ConstantDepth` on the test split (what :func:`evaluate_checkpoint`
+    gives a trained run)."""
+    from plnet_plugin.baseline.trainer import resolve_device
+    from plnet_plugin.evaluation.evaluate import evaluate_model
+
+    return evaluate_model(ConstantDepth(budget.height, budget.width), test_dataset(data, budget),
+                          device=resolve_device(budget.device), protocol="synthetic", max_images=max_images,
+                          progress=progress, prior_cache=prior_cache)
