@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from plnet_plugin import cli, metrics
-from plnet_plugin.evaluation.evaluate import EvalProtocol, evaluate_model, write_evaluation
+from plnet_plugin.evaluation import EvalProtocol, evaluate_model, write_evaluation
 from plnet_plugin.evaluation.predict import read_ply_header, write_ply
 from plnet_plugin.geometry import pixel_rays
 
@@ -212,7 +212,7 @@ def test_export_round_trip_matches_eager(tmp_path, checkpoint, fmt):
 
 
 def test_exact_line_support_drops_the_background_side_of_an_occluding_edge():
-    from plnet_plugin.evaluation.evaluate import exact_line_support
+    from plnet_plugin.evaluation import exact_line_support
 
     height, width = 120, 160
     K = torch.tensor([[150.0, 0, 79.5], [0, 150.0, 59.5], [0, 0, 1]])
@@ -251,7 +251,7 @@ class IdentityPose(nn.Module):
 
 def test_evaluate_pose_equals_direct_pose_errors(tmp_path):
     from plnet_plugin.data import ScanNetPoseTest
-    from plnet_plugin.evaluation.evaluate import evaluate_pose
+    from plnet_plugin.evaluation import evaluate_pose
 
     poses = write_pose_pairs(tmp_path, np.random.default_rng(0))
     results = evaluate_pose(IdentityPose(), ScanNetPoseTest(tmp_path), NET_H, NET_W, progress=False)
@@ -275,7 +275,7 @@ def test_plnet_eval_scannet_pose_writes_metrics(tmp_path, checkpoint):
 
 
 def test_build_test_dataset_recognises_each_layout(tmp_path):
-    from plnet_plugin.evaluation.evaluate import build_test_dataset
+    from plnet_plugin.evaluation import build_test_dataset
 
     nyu = write_nyu2_test(tmp_path / "nyu", count=1)
     dataset, protocol = build_test_dataset("auto", nyu)

@@ -154,7 +154,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from plnet_plugin.baseline.checkpoint import load_depth_model
     from plnet_plugin.data.sequence import read_rgb
-    from plnet_plugin.evaluation.evaluate import predict_depth
+    from plnet_plugin.evaluation.inference import predict_depth
 
     if not args.scale > 0:
         raise ValueError(f"--scale must be positive, got {args.scale}")

@@ -98,7 +98,7 @@ def markdown_report(results: dict, name: str = "ours") -> str:
     """The evaluation as Markdown: depth table, flatness/straightness table, counts.
 
     Args:
-        results: output of :func:`plnet_plugin.evaluation.evaluate.evaluate_model`.
+        results: output of :func:`plnet_plugin.evaluation.loop.evaluate_model`.
         name: label of our row (e.g. the checkpoint's run name).
 
     Returns:
@@ -219,3 +219,13 @@ def write_png(path: str | Path, rgb: np.ndarray) -> Path:
     if not cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
         raise OSError(f"cannot write {path}")
     return path
+
+
+def pose_report(results: dict) -> str:
+    """The Markdown table of a pose evaluation: mean and median rotation, translation direction and
+    translation errors (``results`` of :func:`plnet_plugin.evaluation.pose.evaluate_pose`)."""
+    table = ["# Pose evaluation", "", f"{results['num_pairs']} pairs; translation in cm after the least-squares "
+             "scale on the prediction.", "", "| | rot (deg) | t dir (deg) | t (cm) |", "|---|---|---|---|"]
+    for stat in ("mean", "median"):
+        table.append(f"| {stat} | " + " | ".join(f"{results[f'{stat}_{k}']:.3f}" for k in ("rot_deg", "t_deg", "t_cm")) + " |")
+    return "\n".join(table)

@@ -2,7 +2,7 @@
 
 Every row of :data:`~plnet_plugin.experiments.rows.ROWS` is trained with the same
 :class:`~plnet_plugin.experiments.budget.AblationBudget` on the synthetic train split, once per
-seed, and evaluated with :func:`plnet_plugin.evaluation.evaluate.evaluate_model` on the held-out
+seed, and evaluated with :func:`plnet_plugin.evaluation.loop.evaluate_model` on the held-out
 test split under the ``synthetic`` protocol, which scores flatness and straightness on two
 instance sources: the paper's *pseudo* instances (superpixels and LSD lines of each test image)
 and the *exact* ground-truth planes and segments. The constant-depth reference row is evaluated

@@ -94,7 +94,7 @@ def evaluate_checkpoint(checkpoint: Path, data: Path, budget, progress: bool = T
     the ``synthetic`` protocol."""
     from plnet_plugin.baseline.checkpoint import load_depth_model
     from plnet_plugin.baseline.trainer import resolve_device
-    from plnet_plugin.evaluation.evaluate import evaluate_model
+    from plnet_plugin.evaluation.loop import evaluate_model
 
     device = resolve_device(budget.device)
     model, _ = load_depth_model(checkpoint, map_location=device)
@@ -125,7 +125,7 @@ def evaluate_reference(data: Path, budget, progress: bool = True, prior_cache: P
     """``evaluate_model`` of :class:`ConstantDepth` on the test split (what :func:`evaluate_checkpoint`
     gives a trained run)."""
     from plnet_plugin.baseline.trainer import resolve_device
-    from plnet_plugin.evaluation.evaluate import evaluate_model
+    from plnet_plugin.evaluation.loop import evaluate_model
 
     return evaluate_model(ConstantDepth(budget.height, budget.width), test_dataset(data, budget),
                           device=resolve_device(budget.device), protocol="synthetic", max_images=max_images,

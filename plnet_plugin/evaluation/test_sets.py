@@ -1,0 +1,52 @@
+"""The test set of a ``plnet eval --dataset`` choice, with the layout guessed from the folder for ``auto``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def build_test_dataset(kind: str, data: str | Path, protocol: str | None = None, splits: str | Path | None = None):
+    """The test set of a CLI ``--dataset`` choice and its default evaluation protocol.
+
+    Args:
+        kind: ``"nyu"`` (``nyu2_test`` folder), ``"nyu-mat"`` (labeled ``.mat``), ``"scannet"``
+            (flat depth test files), ``"synthetic"`` (``<data>/test`` of ``plnet synth``) or
+            ``"auto"`` (guessed from ``data``).
+        data: dataset path.
+        protocol: for NYU, ``"plnet"`` (default) or ``"p2net"``.
+        splits: ``splits.mat`` for ``nyu-mat`` (default: ``splits.mat`` beside the ``.mat``).
+
+    Returns:
+        ``(dataset, protocol_name)``.
+    """
+    data = Path(data)
+    if kind == "auto":
+        if data.suffix == ".mat":
+            kind = "nyu-mat"
+        elif (data / "nyu2_test").is_dir() or any(data.glob("*_colors.png")):
+            kind = "nyu"
+        elif any(data.glob("*_color_*.jpg")) or any(data.glob("*_color_*.png")):
+            kind = "scannet"
+        elif (data / "test").is_dir():
+            kind = "synthetic"
+        else:
+            raise ValueError(f"--data {data}: cannot tell the dataset layout; pass --dataset")
+    reader_protocol = protocol or "plnet"
+    eval_protocol = "nyu" if reader_protocol == "plnet" else "nyu-p2net"
+    if kind == "nyu":
+        from plnet_plugin.data.nyu_test import NYUDepthV2Test
+
+        return NYUDepthV2Test(data, protocol=reader_protocol), eval_protocol
+    if kind == "nyu-mat":
+        from plnet_plugin.data.nyu_test import NYUDepthV2Mat
+
+        return NYUDepthV2Mat(data, splits or data.with_name("splits.mat"), protocol=reader_protocol), eval_protocol
+    if kind == "scannet":
+        from plnet_plugin.data.scannet import ScanNetDepthTest
+
+        return ScanNetDepthTest(data), "scannet"
+    if kind == "synthetic":
+        from plnet_plugin.data.sequence import SequenceDataset
+
+        return SequenceDataset(data, "test", frames=1), "synthetic"
+    raise ValueError(f"dataset must be auto, nyu, nyu-mat, scannet or synthetic, got {kind!r}")
