@@ -23,6 +23,7 @@ MODULES = [
     "plnet_plugin.metrics.structure",
     "plnet_plugin.metrics.pose",
     "plnet_plugin.evaluation.predict",
+    "plnet_plugin.baseline.sampler",
 ]
 
 

@@ -63,7 +63,7 @@ def video(tmp_path_factory):
 
 def test_every_hook_has_a_docstring_and_the_project_name():
     specs = [getattr(hookspec, n) for n in dir(hookspec) if n.startswith("plnet_")]
-    assert len(specs) == 9
+    assert len(specs) == 8
     for spec in specs:
         assert spec.__doc__ and "Args:" in spec.__doc__, spec.__name__
         assert hasattr(spec, "plnet_plugin_spec"), spec.__name__
@@ -142,20 +142,3 @@ def test_prepare_callable_pickles_and_rebuilds_its_plugins():
     sample = {"color": torch.rand(3, 3, 8, 8)}
     prepare(sample)  # no prior terms: the adapter adds nothing
     assert set(sample) == {"color"}
-
-
-class MeanDepth:
-    @hookimpl
-    def plnet_evaluate(self, depth, K, batch, config):
-        assert depth.shape[-2:] == batch["color"].shape[-2:] and K.shape == (depth.shape[0], 3, 3)
-        return {"mean_depth": float(depth.mean()), "batches": 1.0}
-
-
-def test_evaluate_averages_the_plugin_metrics_over_batches(tmp_path, video):
-    trainer = Trainer(tiny_config(tmp_path, video, augment=False), plugins=(MeanDepth(),))
-    loader = trainer.make_loader(0, 0)
-    batches = list(loader)
-    with torch.no_grad():
-        expected = sum(float(trainer.model.depth.eval()(b["color"][:, 0], b["K"])[0]["depth"].mean()) for b in batches)
-    result = trainer.evaluate(batches)
-    assert result["batches"] == 1.0 and abs(result["mean_depth"] - expected / len(batches)) < 1e-6

@@ -18,7 +18,8 @@ from plnet_plugin.baseline.checkpoint import (
 )
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.hookspec import hookimpl
-from plnet_plugin.baseline.trainer import NonFiniteLossError, ResumableSampler, Trainer
+from plnet_plugin.baseline.sampler import ResumableSampler
+from plnet_plugin.baseline.trainer import NonFiniteLossError, Trainer
 
 HEIGHT, WIDTH = 64, 64
 FOCAL = 40.0

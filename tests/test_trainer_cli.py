@@ -107,7 +107,8 @@ def test_cli_reports_a_corrupt_checkpoint(tmp_path, capsys):
 def test_amp_and_cuda_need_a_gpu(tmp_path):
     import torch
 
-    from plnet_plugin.baseline.trainer import Trainer, resolve_device
+    from plnet_plugin.baseline.runtime import resolve_device
+    from plnet_plugin.baseline.trainer import Trainer
 
     if torch.cuda.is_available():
         pytest.skip("this machine has CUDA")

@@ -19,7 +19,6 @@ Call order of one training step (``s`` runs over ``config.scales``)::
         plnet_smoothness_loss   (firstresult)
         plnet_extra_losses
     plnet_log                   after the optimiser step, every ``log_every`` steps
-    plnet_evaluate              when the trainer evaluates (``Trainer.evaluate``)
 
 Loss hooks return ``{name: tensor}`` dicts of *weighted* scalar terms; the trainer sums all terms
 of a scale, averages over scales, and logs each term under its name (``loss/<name>``, averaged
@@ -175,19 +174,4 @@ def plnet_log(step: int, scalars: dict[str, float], images: dict[str, Any], conf
             ``nonfinite_skipped``).
         images: ``{"color": (B,3,H,W), "depth": (B,1,H,W)}`` detached CPU tensors of this step.
         config: the resolved ``TrainConfig``.
-    """
-
-
-@hookspec
-def plnet_evaluate(depth: Any, K: Any, batch: dict[str, Any], config: Any) -> dict[str, float]:
-    """Evaluation of one batch of full-resolution predictions (all implementations are called).
-
-    Args:
-        depth: (B,1,H,W) predicted depth at the input resolution (not median-scaled).
-        K: (B,3,3) intrinsics at that resolution.
-        batch: the evaluation batch (``depth_gt``, ``plane_labels``, ``line_labels`` when present).
-        config: the resolved ``TrainConfig``.
-
-    Returns:
-        ``{metric: value}`` for this batch; the trainer averages over batches.
     """

@@ -9,7 +9,8 @@ smoothness and extra loss hooks return named weighted terms; the total is their 
 scales. A non-finite total skips the optimiser step (with a warning and a counter) and
 ``max_nonfinite`` in a row stop the run.
 
-Reproducibility: the data order comes from :class:`ResumableSampler` (a permutation per epoch
+Reproducibility: the data order comes from
+:class:`~plnet_plugin.baseline.sampler.ResumableSampler` (a permutation per epoch
 from the seed, sharded over DDP ranks, restartable mid-epoch), the dataset's augmentation is
 seeded by (seed, epoch, index), and every other random draw uses RNGs whose states are saved in
 the checkpoint, so a resumed run on CPU with ``num_workers=0`` repeats the uninterrupted run
@@ -18,22 +19,19 @@ exactly.
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import random
 import shutil
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-import torch.distributed as dist
 import torch.nn.functional as F
-from torch.utils.data import DataLoader, Dataset, Sampler
+from torch.utils.data import DataLoader, Dataset
 
 from plnet_plugin.baseline.checkpoint import (
     REQUIRED_KEYS,
@@ -45,12 +43,16 @@ from plnet_plugin.baseline.checkpoint import (
     set_rng_state,
 )
 from plnet_plugin.baseline.config import TrainConfig
+from plnet_plugin.baseline.dataset import build_dataset
 from plnet_plugin.baseline.model import build_sfm_model
 from plnet_plugin.baseline.plugins import (
     PrepareSample,
     make_plugin_manager,
     plugin_names,
 )
+from plnet_plugin.baseline.runtime import all_ranks_min, init_distributed, resolve_device, wrap_ddp
+from plnet_plugin.baseline.sampler import ResumableSampler, seed_worker
+from plnet_plugin.baseline.sinks import RunLog
 from plnet_plugin.baseline.view_synthesis import relative_motion, warp_source
 from plnet_plugin.geometry import pixel_rays
 
@@ -63,116 +65,14 @@ class NonFiniteLossError(RuntimeError):
     """Raised when ``max_nonfinite`` consecutive steps had a non-finite loss."""
 
 
-class ResumableSampler(Sampler[int]):
-    """A seeded permutation per epoch, sharded over ranks, that can start mid-epoch.
-
-    Args:
-        length: dataset size.
-        seed: base seed; epoch e uses ``torch.Generator().manual_seed(seed + e)``.
-        rank, world_size: DDP shard (rank r takes positions r, r + world_size, ... of the
-            permutation, padded by wrapping so every rank has the same number of samples).
-        shuffle: permute (True) or keep the dataset order.
-
-    ``set_epoch(epoch, start=k)`` makes the next iteration yield the shard from position ``k``
-    (in samples) on, which is how a resumed run continues its epoch.
-
-    Example:
-        >>> s = ResumableSampler(6, seed=0)
-        >>> s.set_epoch(0); full = list(s)
-        >>> s.set_epoch(0, start=2); list(s) == full[2:]
-        True
-    """
-
-    def __init__(self, length: int, seed: int = 0, rank: int = 0, world_size: int = 1, shuffle: bool = True):
-        if length < 1:
-            raise ValueError(f"the dataset is empty (length {length})")
-        if not 0 <= rank < world_size:
-            raise ValueError(f"need 0 <= rank < world_size, got rank={rank}, world_size={world_size}")
-        self.length, self.seed, self.rank, self.world_size, self.shuffle = length, seed, rank, world_size, shuffle
-        self.epoch, self.start = 0, 0
-        self.per_rank = math.ceil(length / world_size)
-
-    def set_epoch(self, epoch: int, start: int = 0) -> None:
-        self.epoch, self.start = int(epoch), int(start)
-
-    def indices(self) -> list[int]:
-        """This rank's indices of the current epoch, from position 0."""
-        if self.shuffle:
-            order = torch.randperm(self.length, generator=torch.Generator().manual_seed(self.seed + self.epoch))
-        else:
-            order = torch.arange(self.length)
-        total = self.per_rank * self.world_size
-        order = torch.cat([order, order[: total - self.length]]) if total > self.length else order
-        return order[self.rank :: self.world_size].tolist()
-
-    def __iter__(self) -> Iterator[int]:
-        return iter(self.indices()[self.start :])
-
-    def __len__(self) -> int:
-        return self.per_rank - self.start
-
-
-def _seed_worker(worker_id: int) -> None:
-    seed = torch.initial_seed() % 2**32
-    np.random.seed(seed)
-    random.seed(seed)
-
-
-def default_data_root(config: TrainConfig) -> Path:
-    """Where ``plnet train`` keeps the generated synthetic set: ``$PLNET_CACHE`` or ``~/.cache/plnet_plugin``."""
-    cache = Path(os.environ.get("PLNET_CACHE", Path.home() / ".cache" / "plnet_plugin"))
-    return cache / "synthetic" / "default"
-
-
-def build_dataset(config: TrainConfig, prepare: Callable[[dict], None] | None) -> Dataset:
-    """The training dataset of ``config.dataset`` (readers of :mod:`plnet_plugin.data`).
-
-    For ``synthetic`` without ``config.data`` the embedded synthetic set is generated on first use
-    into :func:`default_data_root`.
-    """
-    from plnet_plugin import data
-
-    kwargs = {
-        "height": config.height, "width": config.width, "frames": config.frames, "augment": config.augment,
-        "prepare": prepare, "seed": config.seed,
-    }
-    if config.frame_step is not None:
-        kwargs["frame_step"] = config.frame_step
-    if config.dataset == "synthetic":
-        root = Path(config.data) if config.data else default_data_root(config)
-        if config.data is None:
-            if not dist.is_initialized() or dist.get_rank() == 0:
-                data.write_synthetic_dataset(root, "train")  # cheap when the scenes already exist
-            if dist.is_initialized():
-                dist.barrier()
-        return data.SyntheticIndoor(root, "train", **kwargs)
-    if config.data is None:
-        raise ValueError(f"--data is required for dataset {config.dataset!r}")
-    reader = {"nyu": data.NYUDepthV2Train, "folder": data.FolderVideo}[config.dataset]
-    return reader(config.data, **kwargs)
-
-
-def resolve_device(name: str) -> torch.device:
-    """``auto`` -> the local CUDA device (``LOCAL_RANK`` under torchrun) when available, else CPU."""
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    device = torch.device(name)
-    if device.type == "cuda":
-        if not torch.cuda.is_available():
-            raise ValueError(f"device {name!r} requested but CUDA is not available")
-        if device.index is None:
-            device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
-        torch.cuda.set_device(device)
-    return device
-
-
 class Trainer:
     """Train the depth and pose networks of a resolved :class:`TrainConfig`.
 
     Args:
         config: the run's settings (resolved here if it is not yet).
         make_dataset: ``make_dataset(prepare) -> Dataset`` returning samples in the layout of
-            ``docs/architecture.md``; default :func:`build_dataset` from ``config.dataset``.
+            ``docs/architecture.md``; default :func:`~plnet_plugin.baseline.dataset.build_dataset`
+            from ``config.dataset``.
         plugins: extra plugin objects or module names (besides ``config.plugins``).
         resume: checkpoint to continue from (``"last"``: ``<out>/checkpoints/last.pt``).
 
@@ -189,12 +89,8 @@ class Trainer:
         resume: str | Path | None = None,
     ):
         self.cfg = cfg = config.resolve()
-        self.world_size = int(os.environ.get("WORLD_SIZE", "1"))
-        self.rank = int(os.environ.get("RANK", "0"))
         self.device = resolve_device(cfg.device)
-        if self.world_size > 1 and not dist.is_initialized():
-            backend = "nccl" if self.device.type == "cuda" else "gloo"
-            dist.init_process_group(backend, device_id=self.device if self.device.type == "cuda" else None)
+        self.rank, self.world_size = init_distributed(self.device)
         self.is_main = self.rank == 0
         if cfg.amp and self.device.type != "cuda":
             raise ValueError(f"--amp needs a CUDA device, got device {str(self.device)!r}")
@@ -230,11 +126,7 @@ class Trainer:
             self.resume(self.ckpt_dir / "last.pt" if str(resume) == "last" else Path(resume))
         elif cfg.init is not None:
             self.initialise_from(Path(cfg.init))
-        self.ddp_model = self.model
-        if self.world_size > 1:
-            self.ddp_model = torch.nn.parallel.DistributedDataParallel(
-                self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None
-            )
+        self.ddp_model = wrap_ddp(self.model, self.device, self.world_size)
 
     # ------------------------------------------------------------------ checkpoints
     def state(self) -> dict[str, Any]:
@@ -396,9 +288,7 @@ class Trainer:
         self.optimizer.zero_grad(set_to_none=True)
         buffers = [b.detach().clone() for b in self.model.buffers()]
         total, terms, outputs = self.compute_losses(batch)
-        finite = torch.isfinite(total.detach()).float()
-        if self.world_size > 1:
-            dist.all_reduce(finite, op=dist.ReduceOp.MIN)
+        finite = all_ranks_min(torch.isfinite(total.detach()).float(), self.world_size)
         scalars = {"loss": float(total.detach())}
         scalars.update({f"loss/{k}": float(v.detach()) for k, v in terms.items()})
         if finite.item() < 1:
@@ -445,7 +335,7 @@ class Trainer:
             sampler=self.sampler,
             drop_last=True,
             num_workers=self.cfg.num_workers,
-            worker_init_fn=_seed_worker,
+            worker_init_fn=seed_worker,
             generator=self.loader_generator,
             pin_memory=self.device.type == "cuda",
         )
@@ -459,20 +349,15 @@ class Trainer:
         ``step_<N>.pt`` every ``save_every`` steps (hard links to that step's ``last.pt``).
         """
         cfg = self.cfg
-        writer = None
         if self.is_main:
             self.out.mkdir(parents=True, exist_ok=True)
             self.remove_stale_temporaries()
             cfg.save(self.out / "config.yaml")
-            if cfg.tensorboard:
-                from torch.utils.tensorboard import SummaryWriter
-
-                writer = SummaryWriter(self.out / "tensorboard")
+        log = RunLog(self.out, cfg.tensorboard, enabled=self.is_main)
         from tqdm import tqdm
 
         bar = tqdm(total=self.total_steps, initial=self.step, disable=not (cfg.progress and self.is_main),
                    dynamic_ncols=True, desc=f"train {cfg.method}")
-        metrics = open(self.out / "metrics.jsonl", "a") if self.is_main else None
         scalars: dict[str, float] = {}
         rate = None
         try:
@@ -491,11 +376,7 @@ class Trainer:
                     bar.update(1)
                     last = self.step >= self.total_steps
                     if self.is_main and (self.step % cfg.log_every == 0 or last):
-                        metrics.write(json.dumps({"step": self.step, **scalars}) + "\n")
-                        metrics.flush()
-                        if writer is not None:
-                            for name, value in scalars.items():
-                                writer.add_scalar(name, value, self.step)
+                        log.write(self.step, scalars)
                         self.pm.hook.plnet_log(step=self.step, scalars=scalars, images=self._last_images, config=cfg)
                     if self.step % cfg.save_every == 0 and not last:
                         self.save_periodic()
@@ -504,24 +385,5 @@ class Trainer:
             self.save()
         finally:
             bar.close()
-            if metrics is not None:
-                metrics.close()
-            if writer is not None:
-                writer.close()
+            log.close()
         return {"step": self.step, "scalars": scalars, "out": str(self.out), "nonfinite_skipped": self.nonfinite_total}
-
-    @torch.no_grad()
-    def evaluate(self, loader) -> dict[str, float]:
-        """Average of the ``plnet_evaluate`` results over a loader of sample dicts (full resolution)."""
-        self.model.eval()
-        sums: dict[str, float] = {}
-        batches = 0
-        for batch in loader:
-            batch = self.to_device(batch)
-            image = batch["color"][:, 0] if batch["color"].ndim == 5 else batch["color"]
-            depth = self.model.depth(image, batch["K"].float())[0]["depth"]
-            for result in self.pm.hook.plnet_evaluate(depth=depth, K=batch["K"], batch=batch, config=self.cfg):
-                for name, value in result.items():
-                    sums[name] = sums.get(name, 0.0) + float(value)
-            batches += 1
-        return {k: v / max(batches, 1) for k, v in sums.items()}

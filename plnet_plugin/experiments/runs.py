@@ -93,7 +93,7 @@ def evaluate_checkpoint(checkpoint: Path, data: Path, budget, progress: bool = T
     """``evaluate_model`` of a checkpoint on the first ``max_images`` (None: all) test images under
     the ``synthetic`` protocol."""
     from plnet_plugin.baseline.checkpoint import load_depth_model
-    from plnet_plugin.baseline.trainer import resolve_device
+    from plnet_plugin.baseline.runtime import resolve_device
     from plnet_plugin.evaluation.loop import evaluate_model
 
     device = resolve_device(budget.device)
@@ -124,7 +124,7 @@ def evaluate_reference(data: Path, budget, progress: bool = True, prior_cache: P
                        max_images: int | None = None) -> dict:
     """``evaluate_model`` of :class:`ConstantDepth` on the test split (what :func:`evaluate_checkpoint`
     gives a trained run)."""
-    from plnet_plugin.baseline.trainer import resolve_device
+    from plnet_plugin.baseline.runtime import resolve_device
     from plnet_plugin.evaluation.loop import evaluate_model
 
     return evaluate_model(ConstantDepth(budget.height, budget.width), test_dataset(data, budget),
