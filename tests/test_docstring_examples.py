@@ -24,6 +24,7 @@ MODULES = [
     "plnet_plugin.metrics.pose",
     "plnet_plugin.evaluation.predict",
     "plnet_plugin.baseline.sampler",
+    "plnet_plugin.adapters.monodepth2.decoder",
 ]
 
 

@@ -232,8 +232,11 @@ def test_decoder_discovery_and_errors():
 def test_adapter_imports_nothing_from_monodepth2():
     import ast
 
-    tree = ast.parse(Path(md2.__file__).read_text())
-    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
-    imported |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    files = sorted(Path(md2.__file__).parent.glob("*.py"))
+    assert len(files) > 1  # the package, not one module
+    imported = set()
+    for tree in (ast.parse(path.read_text()) for path in files):
+        imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+        imported |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     allowed = {"__future__", "collections", "dataclasses", "torch", "torchvision", "PIL", "plnet_plugin"}
     assert {name.split(".")[0] for name in imported} <= allowed, imported
