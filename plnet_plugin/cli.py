@@ -1,18 +1,28 @@
-"""The ``plnet`` command line: one entry point, one sub-command per module.
+"""The ``plnet`` command line: one entry point, one sub-command per module, one error path.
 
 Each sub-command lives in the module that owns the work and exposes two functions,
 ``add_arguments(parser)`` and ``main(args) -> int``; ``args.command_line`` holds the command as
 typed (``plnet ablate ...``), for a sub-command that records it with its results. Modules are
 imported only when their sub-command runs, so ``plnet --help`` stays fast and a missing optional
 extra only affects the command that needs it.
+
+Errors: a bad argument, a missing or unreadable file, a corrupt checkpoint or image, and any
+``ValueError`` / ``OSError`` a sub-command raises become one line on stderr,
+``plnet <command>: error: <message>``, and exit status 2, with no traceback; ``PLNET_DEBUG=1`` in
+the environment lets the exception through with its traceback. Ctrl-C prints
+``plnet <command>: interrupted`` and exits 130. The argument types below (:func:`int_at_least`,
+:func:`output_dir`, ...) check values while the command line is parsed, before a sub-command
+creates anything.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import shlex
 import sys
+from pathlib import Path
 
 #: sub-command name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -26,12 +36,163 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "ablate": ("plnet_plugin.experiments.ablate_cli", "run the Table 3 ablation on the synthetic benchmark"),
 }
 
+#: exceptions reported as one line (a user's input, file or setting is wrong)
+USER_ERRORS = (ValueError, OSError, ImportError)
+#: optional dependency -> the extra that installs it
+EXTRAS = {"onnx": "export", "onnxruntime": "export", "onnxscript": "export", "matplotlib": "plots",
+          "h5py": "nyu", "scipy": "nyu", "tensorboard": "tensorboard"}
 
+
+class CommandParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose errors are the one line ``<prog>: error: <message>`` (exit 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Appends ``(default: X)`` to every option's help unless the help already names its default,
+    the default is ``None`` or suppressed, or the option is an on/off flag."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if (
+            "default" in text.lower()
+            or action.default in (None, argparse.SUPPRESS)
+            or action.nargs == 0
+            or not action.option_strings
+        ):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def debug() -> bool:
+    """Whether ``PLNET_DEBUG`` asks for tracebacks."""
+    return os.environ.get("PLNET_DEBUG", "") not in ("", "0")
+
+
+def error_line(exc: BaseException) -> str:
+    """An exception as one line (whitespace collapsed; missing optional packages name their extra)."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    if isinstance(exc, ImportError) and exc.name:
+        extra = EXTRAS.get(exc.name.split(".")[0])
+        if extra:
+            text += f" (install it with: pip install 'plnet-plugin[{extra}]')"
+    return text
+
+
+# ---------------------------------------------------------------------------- argument types
+def int_at_least(low: int):
+    """An argparse ``type``: an integer >= ``low``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse ``type``: a finite float > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def existing_file(text: str) -> Path:
+    """An argparse ``type``: a path that is an existing file."""
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{text!r} does not exist")
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, expected a file")
+    return path
+
+
+def existing_dir(text: str) -> Path:
+    """An argparse ``type``: a path that is an existing folder."""
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{text!r} does not exist")
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a file, expected a folder")
+    return path
+
+
+def existing_path(text: str) -> Path:
+    """An argparse ``type``: an existing file or folder."""
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{text!r} does not exist")
+    return path
+
+
+def output_dir(text: str) -> Path:
+    """An argparse ``type``: a folder to write into (it may not exist yet; it must not be a file)."""
+    path = Path(text)
+    for part in (path, *path.parents):
+        if part.exists():
+            if not part.is_dir():
+                raise argparse.ArgumentTypeError(f"{str(part)!r} is a file, expected a folder")
+            break
+    return path
+
+
+def output_file(text: str) -> Path:
+    """An argparse ``type``: a file to write (it must not be a folder; its folder must not be a file)."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, expected a file name")
+    output_dir(str(path.parent))
+    return path
+
+
+def device(text: str) -> str:
+    """An argparse ``type``: ``cpu``, ``cuda`` or ``cuda:N`` of a device this machine has, or
+    ``auto`` (returned as ``cuda`` where CUDA is available, else ``cpu``)."""
+    import torch
+
+    if text == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+
+    try:
+        parsed = torch.device(text)
+    except RuntimeError:
+        raise argparse.ArgumentTypeError(f"expected auto, cpu, cuda or cuda:N, got {text!r}") from None
+    if parsed.type == "cuda":
+        if not torch.cuda.is_available():
+            raise argparse.ArgumentTypeError(f"{text!r} requested but CUDA is not available")
+        if parsed.index is not None and parsed.index >= torch.cuda.device_count():
+            raise argparse.ArgumentTypeError(f"{text!r}: this machine has {torch.cuda.device_count()} CUDA device(s)")
+    elif parsed.type != "cpu":
+        raise argparse.ArgumentTypeError(f"expected auto, cpu, cuda or cuda:N, got {text!r}")
+    return text
+
+
+# ---------------------------------------------------------------------------- entry point
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="plnet", description="PLNet plane and line priors for monocular depth")
+    parser = CommandParser(prog="plnet", description="PLNet plane and line priors for monocular depth",
+                           epilog="Errors are one line; PLNET_DEBUG=1 shows their traceback.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, help_text) in COMMANDS.items():
         sub.add_parser(name, help=help_text, add_help=False)
+    return parser
+
+
+def command_parser(name: str) -> argparse.ArgumentParser:
+    """The argument parser of sub-command ``name``."""
+    module = importlib.import_module(COMMANDS[name][0])
+    parser = CommandParser(prog=f"plnet {name}", description=COMMANDS[name][1], formatter_class=HelpFormatter)
+    module.add_arguments(parser)
     return parser
 
 
@@ -43,13 +204,21 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"unknown command {argv[0]!r}; choose from {', '.join(COMMANDS)}")
         parser.print_help()
         return 0 if argv else 2
-    name = argv[0]
-    module = importlib.import_module(COMMANDS[name][0])
-    sub = argparse.ArgumentParser(prog=f"plnet {name}", description=COMMANDS[name][1])
-    module.add_arguments(sub)
-    args = sub.parse_args(argv[1:])
-    args.command_line = shlex.join(["plnet", *argv])
-    return int(module.main(args) or 0)
+    prog = f"plnet {argv[0]}"
+    try:
+        args = command_parser(argv[0]).parse_args(argv[1:])
+        args.command_line = shlex.join(["plnet", *argv])
+        return int(importlib.import_module(COMMANDS[argv[0]][0]).main(args) or 0)
+    except USER_ERRORS as exc:
+        if debug():
+            raise
+        print(f"{prog}: error: {error_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        if debug():
+            raise
+        print(f"\n{prog}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from plnet_plugin.baseline.config import add_config_arguments, config_from_args
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--config FILE``, ``--resume [PATH]`` and one flag per ``TrainConfig`` field."""
-    parser.add_argument("--config", metavar="FILE", default=None, help="YAML or JSON file of TrainConfig fields")
+    parser.add_argument("--config", metavar="FILE", default=None, help="YAML or JSON file of TrainConfig fields; flags override it (default: none)")
     parser.add_argument(
         "--resume",
         nargs="?",

@@ -99,7 +99,7 @@ class TrainConfig:
     epochs: int | None = _opt(None, "epochs (dataset preset)")
     lr_decay_epochs: list[int] | None = _opt(None, "epochs after which lr is multiplied by lr_gamma", nargs="+")
     lr_gamma: float = _opt(0.1, "lr decay factor")
-    max_steps: int | None = _opt(None, "stop after this many steps (overrides epochs)")
+    max_steps: int | None = _opt(None, "stop after this many steps (overrides epochs)", flag=("--steps", "--max-steps"))
     init: str | None = _opt(None, "start from the weights of this checkpoint with a fresh optimiser and schedule "
                                   "(e.g. 5-frame fine-tuning from a 3-frame run)")
     seed: int = _opt(0, "seed of every random draw (data order, augmentation, keysets, init)")
@@ -112,7 +112,7 @@ class TrainConfig:
     log_every: int = _opt(10, "log scalars every N steps")
     tensorboard: bool = _opt(False, "also write TensorBoard event files")
     progress: bool = _opt(True, "show a progress bar")
-    plugins: list[str] = _opt([], "extra plugin modules to register", action="append", flag="--plugin")
+    plugins: list[str] = _opt([], "extra plugin modules to register", action="append", flag=("--plugin",))
     entry_points: bool = _opt(True, "load plugins of the 'plnet_plugin' entry-point group")
 
     def resolve(self) -> "TrainConfig":
@@ -222,25 +222,51 @@ def _field_type(f: dataclasses.Field) -> type:
     return hint
 
 
+def _default_help(f: dataclasses.Field) -> str:
+    """What a flag's help says about its default: the dataclass value or the presets filling it."""
+    if f.default is None:
+        presets = [(flag, {name: preset[f.name] for name, preset in table.items() if f.name in preset})
+                   for flag, table in (("--method", METHOD_PRESETS), ("--dataset", DATASET_PRESETS))]
+        for flag, values in presets:
+            if values:
+                shown = ", ".join(f"{name} {_shown(value)}" for name, value in values.items())
+                missing = "" if flag == "--method" or len(values) == len(DATASETS) else ", else none"
+                return f"(default: from {flag}: {shown}{missing})"
+        return "(default: none)"
+    value = f.default_factory() if f.default is dataclasses.MISSING else f.default
+    if isinstance(value, bool):
+        return f"(default: {'on' if value else 'off'})"
+    return f"(default: {_shown(value)})"
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, list):
+        return " ".join(str(v) for v in value) if value else "none"
+    return str(value)
+
+
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     """One ``--flag`` per :class:`TrainConfig` field; defaults are ``SUPPRESS`` so only the flags
-    given on the command line override the file and the presets (see :func:`config_from_args`)."""
+    given on the command line override the file and the presets (see :func:`config_from_args`).
+    Each help line ends with the field's default, or the preset values that fill it."""
     for f in dataclasses.fields(TrainConfig):
         meta = f.metadata
-        flag = meta.get("flag") or "--" + f.name.replace("_", "-")
+        flags = meta.get("flag") or ("--" + f.name.replace("_", "-"),)
         kind = _field_type(f)
-        kwargs: dict[str, Any] = {"dest": f.name, "default": argparse.SUPPRESS, "help": meta["help"]}
+        help_text = meta["help"] if "default" in meta["help"] else f"{meta['help']} {_default_help(f)}"
+        kwargs: dict[str, Any] = {"dest": f.name, "default": argparse.SUPPRESS, "help": help_text}
         if kind is bool:
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, **kwargs)
+            parser.add_argument(*flags, action=argparse.BooleanOptionalAction, **kwargs)
             continue
         kwargs["type"] = kind
+        kwargs["metavar"] = flags[0].lstrip("-").replace("-", "_").upper()
         if meta.get("choices"):
             kwargs["choices"] = meta["choices"]
         if meta.get("nargs"):
             kwargs["nargs"] = meta["nargs"]
         if meta.get("action"):
             kwargs["action"] = meta["action"]
-        parser.add_argument(flag, **kwargs)
+        parser.add_argument(*flags, **kwargs)
 
 
 def config_from_args(args: argparse.Namespace, config_file: str | Path | None = None) -> TrainConfig:
