@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import random
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -97,6 +98,24 @@ def save_checkpoint(payload: dict[str, Any], path: str | Path) -> Path:
     return path
 
 
+def load_failure(exc: Exception) -> str:
+    """Why ``torch.load(weights_only=True)`` failed, in one line of whole sentences.
+
+    Of torch's message for a file it refuses to unpickle, only the unpickler's own reason is kept:
+    the rest advises loading with ``weights_only=False``, which runs code from the file, and a
+    plnet_plugin checkpoint never needs it.
+    """
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
+    if "WeightsUnpickler error:" in text:
+        reason = " ".join(text.split("WeightsUnpickler error:", 1)[1].split("Check the documentation")[0].split())
+        first = re.match(r".*?[.!?](?=\s|$)", reason)
+        return f"torch.load(weights_only=True) refused it: {first.group(0) if first else reason}"
+    if isinstance(exc, EOFError):
+        return "the file is empty or truncated"
+    text = " ".join(text.split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", required: tuple[str, ...] = ()) -> dict:
     """``torch.load(path, weights_only=True)`` with clear errors.
 
@@ -109,14 +128,15 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", 
         CheckpointError: missing file, unreadable/corrupt file, not a dict, or missing keys.
     """
     path = Path(path)
+    if path.is_dir():
+        raise CheckpointError(f"checkpoint {str(path)!r} is a folder, expected a file such as RUN/checkpoints/last.pt")
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} not found")
     try:
         ckpt = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:
         raise CheckpointError(
-            f"checkpoint {str(path)!r} is corrupt or not a plnet_plugin checkpoint "
-            f"(torch.load(weights_only=True) failed: {type(exc).__name__}: {str(exc)[:200]})"
+            f"checkpoint {str(path)!r} is corrupt or not a plnet_plugin checkpoint ({load_failure(exc)})"
         ) from exc
     if not isinstance(ckpt, dict):
         raise CheckpointError(f"checkpoint {str(path)!r} must hold a dict, got {type(ckpt).__name__}")
@@ -133,7 +153,7 @@ def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], what: st
     except RuntimeError as exc:
         raise CheckpointError(
             f"checkpoint {str(path)!r}: the stored {what} does not fit this configuration "
-            f"(different --method/--head/--num-layers/--scales?): {str(exc)[:300]}"
+            f"(different --method/--head/--num-layers/--scales?): {' '.join(str(exc).split())}"
         ) from exc
 
 
