@@ -179,14 +179,15 @@ def test_cli_writes_the_cache_and_resumes(tmp_path, caplog):
 
 
 @pytest.mark.slow
-def test_cli_process_pool_bad_image_and_out_folder(tmp_path, caplog):
+def test_cli_process_pool_bad_image_and_out_folder(tmp_path, caplog, capsys):
     src, out = tmp_path / "src", tmp_path / "out"
     images = _dataset(src)
     corrupt = src / "s2" / "rgb" / "000001.png"
     corrupt.write_bytes(b"this is not a png")
     caplog.set_level(logging.INFO, logger="plnet_plugin.priors.cache")
-    assert plnet(["priors", str(src), "--out", str(out), "--workers", "2"]) == 1
-    assert "000001.png" in caplog.text and "--skip-bad" in caplog.text
+    assert plnet(["priors", str(src), "--out", str(out), "--workers", "2"]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("plnet priors: error: ") and "000001.png" in error and "--skip-bad" in error
     caplog.clear()
     assert plnet(["priors", str(src), "--out", str(out), "--workers", "2", "--skip-bad"]) == 0
     assert "skipping" in caplog.text and str(corrupt) in caplog.text and "1 unreadable skipped" in caplog.text
@@ -197,12 +198,18 @@ def test_cli_process_pool_bad_image_and_out_folder(tmp_path, caplog):
     assert not list(out.rglob("*.tmp"))
 
 
-def test_cli_rejects_bad_arguments(tmp_path, caplog):
+def test_cli_rejects_bad_arguments(tmp_path, capsys):
     _write_rgb(tmp_path / "a.png", 0)
-    assert plnet(["priors", str(tmp_path), "--workers", "0"]) == 2
-    assert "--workers must be >= 1" in caplog.text
-    assert plnet(["priors", str(tmp_path / "missing")]) == 2
-    assert "missing" in caplog.text and "not a directory" in caplog.text
+    with pytest.raises(SystemExit) as exit_info:
+        plnet(["priors", str(tmp_path), "--workers", "0"])
+    assert exit_info.value.code == 2
+    assert "argument --workers: must be >= 1, got 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        plnet(["priors", str(tmp_path / "missing")])
+    assert "missing' does not exist" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert plnet(["priors", str(tmp_path / "empty")]) == 2
+    assert "holds no .png/.jpg/.jpeg images" in capsys.readouterr().err
     assert not (tmp_path / "priors").exists()
 
 

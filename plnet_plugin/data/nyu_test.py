@@ -35,8 +35,8 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from plnet_plugin.data.images import read_png16, read_rgb
 from plnet_plugin.data.nyu_train import NYU_BORDER, NYU_INTRINSICS, NYU_SIZE
-from plnet_plugin.data.sequence import read_png16, read_rgb
 
 __all__ = ["EIGEN_CROP", "NYU_TEST_PROTOCOLS", "NYUDepthV2Mat", "NYUDepthV2Test", "NYUTestProtocol", "read_test_indices"]
 

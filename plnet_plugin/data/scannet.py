@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from plnet_plugin.data.sequence import read_png16, read_rgb
+from plnet_plugin.data.images import read_png16, read_rgb
 from plnet_plugin.geometry import scale_intrinsics
 
 __all__ = ["SCANNET_DEPTH_RANGE", "SCANNET_INTRINSICS", "SCANNET_SIZE", "ScanNetDepthTest", "ScanNetPoseTest"]

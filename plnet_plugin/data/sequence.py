@@ -49,6 +49,7 @@ import torch
 from torch.utils.data import Dataset, default_collate
 
 from plnet_plugin.data.augment import AugmentConfig, SampleAugmentation, augmentation_generator
+from plnet_plugin.data.images import read_png16, read_rgb
 from plnet_plugin.geometry import scale_intrinsics
 
 __all__ = [
@@ -187,22 +188,6 @@ def frame_number(path: Path) -> int:
     if match is None:
         raise ValueError(f"frame file {path} has no frame number at the end of its name")
     return int(match.group(1))
-
-
-def read_rgb(path: Path) -> np.ndarray:
-    """Read an 8-bit colour image as (H, W, 3) uint8 RGB."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise ValueError(f"cannot read image {path}")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-
-
-def read_png16(path: Path) -> np.ndarray:
-    """Read a single-channel 8- or 16-bit PNG (depth in mm, label ids) as (H, W) uint16."""
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None or image.ndim != 2 or image.dtype not in (np.uint8, np.uint16):
-        raise ValueError(f"{path} must be a single-channel 8- or 16-bit PNG")
-    return image.astype(np.uint16, copy=False)
 
 
 def collate_samples(batch: list[dict]) -> dict:
@@ -536,7 +521,8 @@ class SequenceDataset(FrameSequenceDataset):
         split_dir = self.root / split
         if not split_dir.is_dir():
             raise ValueError(f"root/split must be a folder of scenes, {split_dir} does not exist")
-        names = sorted(p.name for p in split_dir.iterdir() if (p / "rgb").is_dir())
+        # hidden folders are scenes being rendered (``.scene_0000.partial``, see plnet synth)
+        names = sorted(p.name for p in split_dir.iterdir() if not p.name.startswith(".") and (p / "rgb").is_dir())
         if not names:
             raise ValueError(f"no scene folders with an rgb/ sub-folder in {split_dir}")
         names = select_scenes(names, scenes, split_dir)

@@ -76,10 +76,13 @@ def export_depth_model(model: nn.Module, path: str | Path, fmt: str = "onnx", ba
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", required=True, help="checkpoint written by plnet train")
-    parser.add_argument("--format", required=True, choices=["onnx", "torchscript"])
-    parser.add_argument("--out", required=True, help="output file (.onnx or .pt)")
-    parser.add_argument("--device", default="cpu")
+    from plnet_plugin.cli import device, existing_file, output_file
+
+    parser.add_argument("--checkpoint", type=existing_file, required=True, help="checkpoint written by plnet train")
+    parser.add_argument("--format", required=True, choices=["onnx", "torchscript"],
+                        help="onnx (opset 17, dynamic batch; needs the 'export' extra) or torchscript (traced)")
+    parser.add_argument("--out", type=output_file, required=True, help="output file (.onnx or .pt)")
+    parser.add_argument("--device", type=device, default="cpu", help="where the network is traced")
 
 
 def main(args: argparse.Namespace) -> int:

@@ -14,23 +14,26 @@ interpolation of inverse depth. A self-supervised network's depth has an unknown
 ``--scale`` multiplies it (e.g. a median ratio measured on a test set). Intrinsics default to
 the NYU Kinect camera scaled to the image size; give ``--intrinsics fx fy cx cy`` (pixels of the
 input image) or a file in the ``intrinsics.txt`` format for another camera.
+
+Every input image is decoded before anything is written: an unreadable one stops the command
+with nothing written, or is skipped with a warning under ``--skip-bad``.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
 
+from plnet_plugin.data.images import IMAGE_SUFFIXES, ImageReadError, read_rgb
 from plnet_plugin.geometry import pixel_rays, scale_intrinsics
 
-__all__ = ["add_arguments", "find_inputs", "main", "read_ply_header", "write_depth_png", "write_ply"]
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-
+__all__ = ["add_arguments", "find_inputs", "intrinsics_argument", "main", "read_ply_header", "readable_inputs",
+           "write_depth_png", "write_ply"]
 
 def write_ply(path: str | Path, points: np.ndarray, colors: np.ndarray | None = None) -> Path:
     """Write a binary little-endian PLY point cloud.
@@ -108,22 +111,45 @@ def _colour_depth(depth: np.ndarray) -> np.ndarray:
     return cv2.applyColorMap((scaled * 255).astype(np.uint8), cv2.COLORMAP_TURBO)
 
 
-def _intrinsics(values: list[str] | None, height: int, width: int) -> torch.Tensor:
+def intrinsics_argument(values: list[str]) -> tuple[np.ndarray, tuple[int, int] | None]:
+    """Read ``--intrinsics``: ``fx fy cx cy`` in pixels of the input image, or one intrinsics file.
+
+    Returns:
+        ``(K, size)`` as :func:`~plnet_plugin.data.sequence.read_intrinsics`: K (3, 3) and the
+        (height, width) it refers to, or None when it is in pixels of each input image.
+
+    Raises:
+        ValueError: naming ``--intrinsics`` and what it got.
+    """
+    from plnet_plugin.data.sequence import read_intrinsics
+
+    if len(values) == 1:
+        if not Path(values[0]).is_file():
+            raise ValueError(f"--intrinsics: {values[0]!r} is not a file (give 'fx fy cx cy' or an intrinsics.txt)")
+        try:
+            K, size = read_intrinsics(values[0])
+        except ValueError as exc:
+            raise ValueError(f"--intrinsics: {exc}") from None
+    elif len(values) == 4:
+        try:
+            fx, fy, cx, cy = (float(v) for v in values)
+        except ValueError:
+            raise ValueError(f"--intrinsics: 'fx fy cx cy' must be numbers, got {values}") from None
+        K, size = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]), None
+    else:
+        raise ValueError(f"--intrinsics takes 'fx fy cx cy' or one file, got {len(values)} values {values}")
+    if not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise ValueError(f"--intrinsics: fx and fy must be positive and all values finite, got K = {K.tolist()}")
+    return K, size
+
+
+def _intrinsics(value: tuple[np.ndarray, tuple[int, int] | None] | None, height: int, width: int) -> torch.Tensor:
+    """K (3, 3) float32 at (height, width): ``value`` from :func:`intrinsics_argument`, or NYU's Kinect."""
     from plnet_plugin.data.nyu_train import NYU_INTRINSICS, NYU_SIZE
 
-    if not values:
-        K = torch.from_numpy(NYU_INTRINSICS).float()
-        return scale_intrinsics(K, width / NYU_SIZE[1], height / NYU_SIZE[0])
-    if len(values) == 1:
-        from plnet_plugin.data.sequence import read_intrinsics
-
-        K, size = read_intrinsics(values[0])
-        K = torch.from_numpy(K).float()
-        return K if size is None else scale_intrinsics(K, width / size[1], height / size[0])
-    if len(values) != 4:
-        raise ValueError(f"--intrinsics takes 'fx fy cx cy' or a file, got {values}")
-    fx, fy, cx, cy = (float(v) for v in values)
-    return torch.tensor([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    K, size = (NYU_INTRINSICS, NYU_SIZE) if value is None else value
+    K = torch.from_numpy(np.asarray(K)).float()
+    return K if size is None else scale_intrinsics(K, width / size[1], height / size[0])
 
 
 def find_inputs(path: str | Path) -> list[Path]:
@@ -131,40 +157,65 @@ def find_inputs(path: str | Path) -> list[Path]:
     path = Path(path)
     if path.is_file():
         return [path]
-    if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        if files:
-            return files
-    raise ValueError(f"{path}: not an image file or a folder with {'/'.join(IMAGE_SUFFIXES)} images")
+    if not path.exists():
+        raise ValueError(f"input {str(path)!r} does not exist")
+    files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise ValueError(f"input folder {str(path)!r} holds no {'/'.join(IMAGE_SUFFIXES)} images")
+    return files
+
+
+def readable_inputs(paths: list[Path], skip_bad: bool) -> list[Path]:
+    """The input images that decode, checked before anything is written; a bad one is skipped with
+    a warning (``skip_bad``) or raises :class:`~plnet_plugin.data.images.ImageReadError` naming it."""
+    good = []
+    for path in paths:
+        try:
+            read_rgb(path)
+        except ImageReadError as exc:
+            if not skip_bad:
+                raise ImageReadError(f"{exc} (--skip-bad skips unreadable images); nothing written") from None
+            print(f"plnet predict: skipping: {exc}", file=sys.stderr)
+        else:
+            good.append(path)
+    if not good:
+        raise ImageReadError(f"none of the {len(paths)} input image(s) could be read; nothing written")
+    return good
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", help="an image file or a folder of images")
-    parser.add_argument("--checkpoint", required=True, help="checkpoint written by plnet train")
-    parser.add_argument("--out", required=True, help="output folder")
+    from plnet_plugin.cli import device, existing_file, existing_path, output_dir, positive_float
+
+    parser.add_argument("input", type=existing_path, help="an image file or a folder of images")
+    parser.add_argument("--checkpoint", type=existing_file, required=True, help="checkpoint written by plnet train")
+    parser.add_argument("--out", type=output_dir, required=True, help="output folder")
     parser.add_argument("--intrinsics", nargs="+", default=None, metavar="K",
                         help="'fx fy cx cy' in pixels of the input image, or an intrinsics.txt (default: NYU Kinect)")
-    parser.add_argument("--scale", type=float, default=1.0, help="multiply the predicted depth (default 1)")
-    parser.add_argument("--max-depth", type=float, default=10.0, help="drop points farther than this from the PLY")
+    parser.add_argument("--scale", type=positive_float, default=1.0, help="multiply the predicted depth")
+    parser.add_argument("--max-depth", type=positive_float, default=10.0,
+                        help="drop points farther than this (metres, after --scale) from the PLY")
     parser.add_argument("--planar", action="store_true", help="also write normal maps and plane coefficients")
     parser.add_argument("--no-ply", action="store_true", help="skip the point clouds")
-    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--skip-bad", action="store_true", help="skip unreadable images with a warning instead of failing")
+    parser.add_argument("--device", type=device, default="cuda" if torch.cuda.is_available() else "cpu",
+                        help="where the network runs")
 
 
 def main(args: argparse.Namespace) -> int:
     from plnet_plugin.baseline.checkpoint import load_depth_model
-    from plnet_plugin.data.sequence import read_rgb
     from plnet_plugin.evaluation.inference import predict_depth
 
-    if not args.scale > 0:
-        raise ValueError(f"--scale must be positive, got {args.scale}")
-    model, _ = load_depth_model(args.checkpoint, map_location=args.device)
+    intrinsics = None if args.intrinsics is None else intrinsics_argument(args.intrinsics)
+    model, config = load_depth_model(args.checkpoint, map_location=args.device)
+    if args.planar and config.head != "planar":
+        raise ValueError(f"--planar needs a planar head; checkpoint {str(args.checkpoint)!r} has head {config.head!r}")
+    paths = readable_inputs(find_inputs(args.input), args.skip_bad)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for path in find_inputs(args.input):
+    for path in paths:
         rgb = read_rgb(path)
         height, width = rgb.shape[:2]
-        K = _intrinsics(args.intrinsics, height, width).to(args.device)
+        K = _intrinsics(intrinsics, height, width).to(args.device)
         image = torch.from_numpy(rgb).permute(2, 0, 1).float().div(255.0)[None].to(args.device)
         output = predict_depth(model, image, K)
         depth = (output["depth_full"][0, 0] * args.scale).cpu()
@@ -177,8 +228,6 @@ def main(args: argparse.Namespace) -> int:
             write_ply(out / f"{path.stem}.ply", points[keep], rgb.reshape(-1, 3)[keep])
             written.append(f"{path.stem}.ply ({int(keep.sum())} points)")
         if args.planar:
-            if "coeff" not in output:
-                raise ValueError(f"--planar needs a planar head; checkpoint {args.checkpoint} has {sorted(output)}")
             normal = output["normal"][0].permute(1, 2, 0).cpu().numpy()
             cv2.imwrite(str(out / f"{path.stem}_normal.png"),
                         cv2.cvtColor(((normal + 1) * 127.5).round().astype(np.uint8), cv2.COLOR_RGB2BGR))

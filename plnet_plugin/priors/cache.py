@@ -32,21 +32,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from plnet_plugin.data.images import IMAGE_SUFFIXES, ImageReadError, read_rgb
+
 from .lines import extract_lines
 from .superpixels import DEFAULT_K, REFERENCE_AREA, extract_superpixels
 
 logger = logging.getLogger(__name__)
 
-#: File suffixes treated as images (case-insensitive).
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 #: Name of the cache folder.
 PRIORS_DIR = "priors"
 #: Name of the image folder of the dataset layout.
 RGB_DIR = "rgb"
-
-
-class ImageReadError(OSError):
-    """An image file that is missing or cannot be decoded (the message names the file)."""
 
 
 @dataclass(frozen=True)
@@ -155,17 +151,6 @@ def write_label_png(path, labels: np.ndarray) -> None:
         raise
 
 
-def read_rgb(path) -> np.ndarray:
-    """Read an image file as (H, W, 3) uint8 RGB; raises :class:`ImageReadError` naming it."""
-    path = Path(path)
-    if not path.is_file():
-        raise ImageReadError(f"image {str(path)!r} does not exist")
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise ImageReadError(f"cannot read image {str(path)!r}: not a decodable PNG/JPEG file")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-
-
 def compute_priors(rgb_uint8: np.ndarray, **params) -> tuple[np.ndarray, np.ndarray]:
     """Both prior label maps of an image.
 
@@ -268,32 +253,29 @@ def _init_worker() -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``plnet priors``."""
-    parser.add_argument("src_dir", metavar="SRC_DIR", type=Path, help="folder searched recursively for png/jpg images")
-    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+    from plnet_plugin.cli import existing_dir, int_at_least, output_dir
+
+    parser.add_argument("src_dir", metavar="SRC_DIR", type=existing_dir, help="folder searched recursively for png/jpg images")
+    parser.add_argument("--out", type=output_dir, default=None, metavar="DIR",
                         help="write the cache under DIR, mirroring the layout of SRC_DIR (default: beside the images)")
-    parser.add_argument("--workers", type=int, default=min(4, os.cpu_count() or 1), metavar="N",
+    parser.add_argument("--workers", type=int_at_least(1), default=min(4, os.cpu_count() or 1), metavar="N",
                         help="worker processes; 1 runs in this process (default: min(4, CPUs))")
     parser.add_argument("--skip-bad", action="store_true", help="log unreadable images and continue instead of failing")
     parser.add_argument("--overwrite", action="store_true", help="recompute images whose cache is already complete")
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run ``plnet priors``; exit status 0, 1 on an unreadable image without --skip-bad, 2 on bad arguments."""
+    """Run ``plnet priors``; raises ValueError when SRC_DIR holds no image and :class:`ImageReadError`
+    on an unreadable image without ``--skip-bad`` (``plnet`` reports either in one line, exit 2)."""
     from tqdm import tqdm
 
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="plnet priors: %(message)s")
-    if args.workers < 1:
-        logger.error("error: --workers must be >= 1, got %d", args.workers)
-        return 2
-    if not args.src_dir.is_dir():
-        logger.error("error: SRC_DIR %r is not a directory", str(args.src_dir))
-        return 2
     images = find_images(args.src_dir)
+    if not images:
+        raise ValueError(f"SRC_DIR {str(args.src_dir)!r} holds no {'/'.join(IMAGE_SUFFIXES)} images")
     roots = (args.src_dir, args.out) if args.out is not None else (None, None)
     jobs = [(path, *prior_cache_paths(path, *roots), args.overwrite) for path in images]
-    if not jobs:
-        logger.warning("no png/jpg images found under %s", args.src_dir)
     counts = {"written": 0, "cached": 0, "bad": 0}
     progress = tqdm(total=len(jobs), desc="priors", unit="img", file=sys.stderr, disable=None)
     executor = None
@@ -313,9 +295,7 @@ def main(args: argparse.Namespace) -> int:
             progress.update()
             if isinstance(outcome, ImageReadError):
                 if not args.skip_bad:
-                    progress.close()
-                    logger.error("error: %s (use --skip-bad to skip unreadable images)", outcome)
-                    return 1
+                    raise ImageReadError(f"{outcome} (--skip-bad skips unreadable images)")
                 logger.warning("skipping: %s", outcome)
                 counts["bad"] += 1
             else:
