@@ -111,7 +111,8 @@ def test_cli_writes_train_and_disjoint_test_split(tmp_path, capsys):
               "--no-progress"]
     assert plnet_main(["synth", *common]) == 0
     assert plnet_main(["synth", *common, "--split", "test", "--preview", str(tmp_path / "sheet.png")]) == 0
-    assert "wrote 1 scene(s)" in capsys.readouterr().out
+    assert "1 scene(s) x 2 frames at 24x32; 0 scene(s) kept (complete with these settings), 1 rendered" in (
+        capsys.readouterr().out)
     train = json.loads((tmp_path / "train" / "scene_0000" / "scene.json").read_text())
     test = json.loads((tmp_path / "test" / "scene_0000" / "scene.json").read_text())
     assert train["seed"] == 0 and test["seed"] == TEST_SEED_OFFSET
@@ -120,6 +121,62 @@ def test_cli_writes_train_and_disjoint_test_split(tmp_path, capsys):
     assert a != b
     sheet = cv2.imread(str(tmp_path / "sheet.png"))
     assert sheet.shape == (2 * 24, 4 * 32, 3)
+
+
+def test_cli_refuses_a_set_of_other_settings_and_says_what_it_kept(tmp_path, capsys):
+    common = ["--out", str(tmp_path), "--scenes", "2", "--frames", "2", "--height", "12", "--width", "16",
+              "--no-progress"]
+    assert plnet_main(["synth", *common]) == 0
+    before = tree_hashes(tmp_path)
+    capsys.readouterr()
+    for change in (["--frames", "3"], ["--height", "16"], ["--seed", "1"], ["--scenes", "1"]):
+        assert plnet_main(["synth", *common, *change]) == 2, change
+        error = capsys.readouterr().err
+        assert error.startswith("plnet synth: error: ") and "--overwrite" in error and error.count("\n") == 1
+    assert tree_hashes(tmp_path) == before  # nothing touched
+    assert plnet_main(["synth", *common]) == 0
+    assert "2 scene(s) kept (complete with these settings), 0 rendered" in capsys.readouterr().out
+    assert plnet_main(["synth", *common, "--scenes", "1", "--frames", "3", "--overwrite"]) == 0
+    assert "0 scene(s) kept (complete with these settings), 1 rendered" in capsys.readouterr().out
+    assert sorted(p.name for p in (tmp_path / "train").iterdir()) == ["scene_0000"]
+    assert json.loads((tmp_path / "train" / "scene_0000" / "scene.json").read_text())["frames"] == 3
+
+
+def test_mismatch_names_the_differing_setting(tmp_path):
+    from plnet_plugin.data.synthetic import DatasetMismatchError
+
+    kwargs = {"scenes": 1, "frames": 2, "height": 12, "width": 16, "progress": False}
+    write_synthetic_dataset(tmp_path, "train", **kwargs)
+    with pytest.raises(DatasetMismatchError, match=r"frames 2 \(asked 3\)"):
+        write_synthetic_dataset(tmp_path, "train", **{**kwargs, "frames": 3})
+
+
+def test_interrupted_render_resumes_at_its_last_frame(tmp_path):
+    """A render killed after frame 2 of 5 leaves no scene folder; the next call continues at frame 2
+    (redone: a kill may have cut it) and gives the bytes of an uninterrupted render."""
+    from plnet_plugin.data.synthetic import plan_synthetic_dataset
+    from plnet_plugin.data.synthetic.writer import write_scene
+
+    kwargs = {"scenes": 1, "frames": 5, "height": 12, "width": 16, "seed": 2}
+    (plan,) = plan_synthetic_dataset(tmp_path / "cut", "train", **kwargs)
+    rendered = []
+
+    def stop_after_three(count):
+        rendered.append(count)
+        if len(rendered) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_scene(plan.directory, plan.meta, stop_after_three)
+    assert not plan.directory.exists()  # readers never see a partial scene
+    (resumed,) = plan_synthetic_dataset(tmp_path / "cut", "train", **kwargs)
+    assert (resumed.action, resumed.done) == ("resume", 2)
+    first = (tmp_path / "cut" / "train" / ".scene_0000.partial" / "rgb" / "000000.png").stat().st_mtime_ns
+    assert write_scene(plan.directory, plan.meta) == 3  # frames 2, 3, 4
+    assert (plan.directory / "rgb" / "000000.png").stat().st_mtime_ns == first
+    write_synthetic_dataset(tmp_path / "whole", "train", **kwargs, progress=False)
+    assert tree_hashes(tmp_path / "cut") == tree_hashes(tmp_path / "whole")
+    assert sorted(p.name for p in (tmp_path / "cut" / "train").iterdir()) == ["scene_0000"]
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,13 @@
         lines/000000.json   {"segments": [{"p3d": [[X,Y,Z],[X,Y,Z]], "p2d": [[u,v],[u,v]]}, ...]}
         intrinsics.txt      fx fy cx cy width height
         poses.txt           12 numbers per frame: camera-to-world [R | t], row-major
-        scene.json          generator parameters; written last, marks the scene complete
+        scene.json          generator parameters of the complete scene
+
+A scene is rendered into a hidden folder beside it (``.scene_0000.partial``, with ``render.json``
+holding its parameters) and renamed into place when complete, so readers never see a partial
+scene; an interrupted render resumes at its last frame when called again with the same
+parameters. A folder holding complete scenes of other parameters is refused
+(:class:`DatasetMismatchError`) unless ``overwrite=True``.
 
 Scene ``i`` of the train split uses seed ``seed + i``; the test split uses
 ``TEST_SEED_OFFSET + seed + i``, so the two splits never share a room.
@@ -25,8 +31,10 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import os
 import shutil
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -69,6 +77,93 @@ def write_frame(directory: Path, index: int, frame: dict) -> None:
         json.dump({"segments": frame["lines"]}, fh, separators=(",", ":"))
 
 
+class DatasetMismatchError(ValueError):
+    """A folder already holds complete scenes rendered with other settings."""
+
+
+@dataclass(frozen=True)
+class ScenePlan:
+    """What :func:`write_synthetic_dataset` does with one scene folder.
+
+    Attributes:
+        directory: the scene folder ``<out>/<split>/scene_XXXX``.
+        meta: the parameters it is rendered with (written to ``scene.json``).
+        action: ``"keep"`` (complete with these parameters), ``"render"``, ``"resume"`` (an
+            interrupted render with these parameters, continued at frame ``done``) or
+            ``"mismatch"`` (complete with the parameters ``stored``, or a scene beyond ``scenes``).
+        done: frames already rendered (``resume``).
+        stored: the folder's ``scene.json`` (``mismatch``).
+    """
+
+    directory: Path
+    meta: dict | None
+    action: str
+    done: int = 0
+    stored: dict | None = None
+
+
+def _partial_dir(directory: Path) -> Path:
+    """Where a scene is rendered before it is renamed into place (hidden: readers never list it)."""
+    return directory.with_name(f".{directory.name}.partial")
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return value if isinstance(value, dict) else None
+
+
+def plan_synthetic_dataset(
+    out: str | Path, split: str, scenes: int, frames: int, height: int, width: int, seed: int = 0,
+    *, noise_std: float = 0.0, supersample: int = 3, overwrite: bool = False,
+) -> list[ScenePlan]:
+    """What :func:`write_synthetic_dataset` would do with each scene folder (same arguments); the
+    folders of ``<out>/<split>`` beyond ``scenes`` come last, as ``"mismatch"``."""
+    for name, value in (("scenes", scenes), ("frames", frames), ("height", height), ("width", width),
+                        ("supersample", supersample)):
+        if not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be a positive int, got {value!r}")
+    if not 0 <= seed < TEST_SEED_OFFSET - scenes:
+        raise ValueError(f"seed must be in [0, {TEST_SEED_OFFSET - scenes}) to keep splits disjoint, got {seed}")
+    root = Path(out) / split
+    plans = []
+    for i in range(scenes):
+        directory = root / f"scene_{i:04d}"
+        meta = {"generator_version": GENERATOR_VERSION, "seed": scene_seed(split, seed, i), "frames": frames,
+                "height": height, "width": width, "noise_std": noise_std, "supersample": supersample}
+        stored = _read_json(directory / "scene.json")
+        partial = _partial_dir(directory)
+        if overwrite or stored is None:
+            done = 0 if overwrite else _resume_at(partial, meta)
+            plans.append(ScenePlan(directory, meta, "resume" if done else "render", done))
+        elif stored == meta:
+            plans.append(ScenePlan(directory, meta, "keep"))
+        else:
+            plans.append(ScenePlan(directory, meta, "mismatch", stored=stored))
+    if root.is_dir():
+        extra = sorted(p for p in root.glob("scene_*") if p.is_dir() and p not in {plan.directory for plan in plans})
+        plans += [ScenePlan(p, None, "mismatch", stored=_read_json(p / "scene.json")) for p in extra]
+    return plans
+
+
+def mismatch_message(plans: list[ScenePlan]) -> str | None:
+    """One line naming the scene folders whose settings differ from the requested ones, or None."""
+    bad = [plan for plan in plans if plan.action == "mismatch"]
+    if not bad:
+        return None
+    first = bad[0]
+    if first.meta is None:
+        why = "is not part of the requested set (fewer --scenes than the folder holds)"
+    else:
+        stored = first.stored or {}
+        diff = ", ".join(f"{k} {stored.get(k)!r} (asked {v!r})" for k, v in first.meta.items() if stored.get(k) != v)
+        why = f"was rendered with other settings: {diff}"
+    more = f" (and {len(bad) - 1} more scene folder(s))" if len(bad) > 1 else ""
+    return f"{first.directory} {why}{more}; pass --overwrite to re-render the set, or choose another folder"
+
+
 def write_synthetic_dataset(
     out: str | Path,
     split: str = "train",
@@ -98,33 +193,29 @@ def write_synthetic_dataset(
             over the pixel's footprint, see :class:`SyntheticScene`); 1 casts one ray per pixel,
             whose aliased textures raise the photometric error at the true depth and pose 2.4-fold
             at 96x128 (``docs/synthetic.md``).
-        overwrite: re-render scenes that are already complete with the same parameters
-            (by default they are kept, so calling this on first use is cheap the second time).
+        overwrite: re-render every scene and delete the split's scene folders beyond ``scenes``.
+            By default complete scenes of the same parameters are kept (so calling this on first
+            use is cheap the second time), interrupted renders resume, and complete scenes of
+            other parameters (or more scenes than ``scenes``) raise :class:`DatasetMismatchError`.
         workers: scenes rendered in parallel, one single-threaded process each (the files do not
             depend on it). With 1, this process renders with one torch thread (restored after).
 
     Returns:
         The scene directories, in order.
     """
-    for name, value in (("scenes", scenes), ("frames", frames), ("height", height), ("width", width)):
-        if not isinstance(value, int) or value < 1:
-            raise ValueError(f"{name} must be a positive int, got {value!r}")
-    if not 0 <= seed < TEST_SEED_OFFSET - scenes:
-        raise ValueError(f"seed must be in [0, {TEST_SEED_OFFSET - scenes}) to keep splits disjoint, got {seed}")
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive int, got {workers!r}")
-    root = Path(out) / split
-    dirs = [root / f"scene_{i:04d}" for i in range(scenes)]
-    jobs = []
-    for i, directory in enumerate(dirs):
-        meta = {"generator_version": GENERATOR_VERSION, "seed": scene_seed(split, seed, i), "frames": frames,
-                "height": height, "width": width, "noise_std": noise_std,
-                "supersample": supersample}
-        marker = directory / "scene.json"
-        if overwrite or not marker.exists() or json.loads(marker.read_text()) != meta:
-            jobs.append((directory, meta))
-    bar = tqdm(total=scenes * frames, initial=(scenes - len(jobs)) * frames, desc=f"synth {split}", unit="frame",
-               disable=not progress)
+    plans = plan_synthetic_dataset(out, split, scenes, frames, height, width, seed, noise_std=noise_std,
+                                   supersample=supersample, overwrite=overwrite)
+    message = mismatch_message(plans)
+    if message is not None and not overwrite:
+        raise DatasetMismatchError(message)
+    for plan in plans[scenes:]:  # --overwrite: the folders beyond ``scenes`` are not part of the set
+        shutil.rmtree(plan.directory)
+    plans = plans[:scenes]
+    jobs = [(plan.directory, plan.meta) for plan in plans if plan.action in ("render", "resume")]
+    initial = sum(frames if plan.action == "keep" else plan.done for plan in plans)
+    bar = tqdm(total=scenes * frames, initial=initial, desc=f"synth {split}", unit="frame", disable=not progress)
     if workers == 1 or len(jobs) <= 1:
         # one intra-op thread: the renderer's ops are too small to gain from more, and on a shared
         # machine spinning OpenMP threads made it 20x slower; parallelism comes from ``workers``
@@ -138,35 +229,64 @@ def write_synthetic_dataset(
     else:
         context = multiprocessing.get_context("spawn")
         with context.Pool(min(workers, len(jobs)), initializer=torch.set_num_threads, initargs=(1,)) as pool:
-            for _ in pool.imap_unordered(_write_scene_job, jobs):
-                bar.update(frames)
+            for rendered in pool.imap_unordered(_write_scene_job, jobs):
+                bar.update(rendered)
     bar.close()
-    return dirs
+    return [plan.directory for plan in plans]
 
 
-def _write_scene_job(job: tuple[Path, dict]) -> None:
-    write_scene(*job)
+def _write_scene_job(job: tuple[Path, dict]) -> int:
+    return write_scene(*job)
 
 
-def write_scene(directory: Path, meta: dict, on_frame: Callable[[int], object] | None = None) -> None:
+def _resume_at(partial: Path, meta: dict) -> int:
+    """The frame an interrupted render of ``meta`` in ``partial`` continues at: its last frame whose
+    four files all exist is redone (a kill may have cut one of them); 0 for other parameters."""
+    if _read_json(partial / "render.json") != meta:
+        return 0
+    for f in range(meta["frames"]):
+        name = f"{f:06d}"
+        paths = (partial / "rgb" / f"{name}.png", partial / "depth" / f"{name}.png",
+                 partial / "planes" / f"{name}.png", partial / "lines" / f"{name}.json")
+        if not all(p.is_file() for p in paths):
+            return max(0, f - 1)
+    return meta["frames"] - 1
+
+
+def write_scene(directory: Path, meta: dict, on_frame: Callable[[int], object] | None = None) -> int:
     """Render one scene described by ``meta`` (seed, frames, height, width, noise_std, supersample)
-    into ``directory``; ``scene.json`` is written last, so an interrupted scene is re-rendered next time."""
+    into ``directory``; returns the number of frames rendered.
+
+    The frames go to a hidden folder beside it (``.scene_XXXX.partial``) that is renamed to
+    ``directory`` once ``scene.json`` is written, so ``directory`` is either absent, the previous
+    complete scene or the new complete scene. An interrupted render with the same parameters
+    resumes at its last frame (each frame depends only on the seed and its index).
+    """
+    partial = _partial_dir(directory)
+    start = _resume_at(partial, meta)
+    if start == 0:
+        shutil.rmtree(partial, ignore_errors=True)
     for sub in ("rgb", "depth", "planes", "lines"):
-        (directory / sub).mkdir(parents=True, exist_ok=True)
-    marker = directory / "scene.json"
-    marker.unlink(missing_ok=True)
-    # prior label maps cached from a previous render describe other images
-    shutil.rmtree(directory / "priors", ignore_errors=True)
+        (partial / sub).mkdir(parents=True, exist_ok=True)
+    (partial / "render.json").write_text(json.dumps(meta, indent=1) + "\n")
     frames, height, width = meta["frames"], meta["height"], meta["width"]
     scene = SyntheticScene(meta["seed"], height, width, frames, noise_std=meta["noise_std"],
                            supersample=meta["supersample"])
     K = scene.K
-    (directory / "intrinsics.txt").write_text(
+    (partial / "intrinsics.txt").write_text(
         f"{K[0, 0]:.10g} {K[1, 1]:.10g} {K[0, 2]:.10g} {K[1, 2]:.10g} {width} {height}\n")
     rows = scene.poses[:, :3, :].reshape(frames, 12).numpy()
-    (directory / "poses.txt").write_text("".join(" ".join(f"{x:.10f}" for x in r) + "\n" for r in rows))
-    for f in range(frames):
-        write_frame(directory, f, scene.render(f))
+    (partial / "poses.txt").write_text("".join(" ".join(f"{x:.10f}" for x in r) + "\n" for r in rows))
+    for f in range(start, frames):
+        write_frame(partial, f, scene.render(f))
         if on_frame is not None:
             on_frame(1)
-    marker.write_text(json.dumps(meta, indent=1) + "\n")
+    (partial / "render.json").unlink()
+    (partial / "scene.json").write_text(json.dumps(meta, indent=1) + "\n")
+    previous = directory.with_name(f".{directory.name}.previous")
+    shutil.rmtree(previous, ignore_errors=True)
+    if directory.exists():
+        os.replace(directory, previous)
+    os.replace(partial, directory)
+    shutil.rmtree(previous, ignore_errors=True)
+    return frames - start
