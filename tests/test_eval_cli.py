@@ -94,7 +94,8 @@ def test_write_evaluation_files(tmp_path):
     assert "**const**" in report and "published" not in report  # no published rows off the NYU protocol
     figures = sorted((tmp_path / "figures").glob("*.png"))
     assert [f.name for f in figures] == ["plane0_depth.png", "plane0_structure_exact.png"]
-    assert cv2.imread(str(figures[0])).shape == (120, 4 * 160, 3)
+    height, width, _ = cv2.imread(str(figures[0])).shape
+    assert height > 2 * 120 and width > 4 * 2 * 160  # 120x160 panels drawn at 240x320, titles and colour bars
 
 
 @pytest.fixture(scope="module")

@@ -1,13 +1,12 @@
-"""Readable evaluation output: Markdown tables in the paper's layout beside its published rows, and figures.
+"""Readable evaluation output: Markdown tables in the paper's layout beside its published rows.
 
 The published rows are the PLNet paper's (Jiang et al., 3DV 2021): Tab. 1 (NYU Depth V2 depth,
 654 test images, median scaling), Tab. 2 (NYU flatness / straightness on reliable pseudo planes
 and lines) and Tab. 4 (ScanNet transfer). They are shown only beside results of the same protocol
 and are always labelled "published".
 
-Figures are drawn with OpenCV (no display, no matplotlib needed): per image one strip
-RGB | predicted depth | ground-truth depth | error map, and one strip of the reliable planes and
-lines coloured by their deviation.
+The figures of an evaluation (:func:`depth_figure`, :func:`structure_figure`) live in
+:mod:`plnet_plugin.evaluation.figures`.
 """
 
 from __future__ import annotations
@@ -15,17 +14,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import cv2
-import numpy as np
-
 __all__ = [
     "PUBLISHED_NYU_DEPTH",
     "PUBLISHED_NYU_STRUCTURE",
     "PUBLISHED_SCANNET_DEPTH",
-    "depth_figure",
     "markdown_report",
-    "structure_figure",
-    "write_png",
+    "pose_report",
 ]
 
 #: PLNet Tab. 1, unsupervised block and the supervised DepthNet: rel, log10, rms, d1, d2, d3
@@ -144,81 +138,6 @@ def markdown_report(results: dict, name: str = "ours") -> str:
     if results.get("figures"):
         out += ["## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in results["figures"]] + [""]
     return "\n".join(out)
-
-
-def _colorize(values: np.ndarray, valid: np.ndarray, low: float, high: float, colormap: int) -> np.ndarray:
-    """(H, W) floats -> (H, W, 3) uint8 RGB through an OpenCV colour map; invalid pixels black."""
-    scaled = np.clip((np.nan_to_num(values) - low) / max(high - low, 1e-12), 0, 1)
-    rgb = cv2.cvtColor(cv2.applyColorMap((scaled * 255).astype(np.uint8), colormap), cv2.COLOR_BGR2RGB)
-    rgb[~valid] = 0
-    return rgb
-
-
-def _labelled(panel: np.ndarray, text: str) -> np.ndarray:
-    panel = np.ascontiguousarray(panel)
-    size = max(0.25, min(0.6, panel.shape[1] / 900))
-    origin = (4, int(8 + 30 * size))
-    cv2.putText(panel, text, origin, cv2.FONT_HERSHEY_SIMPLEX, size, (255, 255, 255), 2, cv2.LINE_AA)
-    cv2.putText(panel, text, origin, cv2.FONT_HERSHEY_SIMPLEX, size, (0, 0, 0), 1, cv2.LINE_AA)
-    return panel
-
-
-def depth_figure(rgb: np.ndarray, pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """RGB | predicted depth | ground-truth depth | absolute relative error, one (H, 4W, 3) strip.
-
-    Args:
-        rgb: (H, W, 3) uint8.
-        pred: (H, W) scaled, clamped predicted depth (metres).
-        gt: (H, W) ground-truth depth, 0 = invalid.
-        valid: (H, W) bool, the scored pixels.
-
-    Returns:
-        (H, 4 W, 3) uint8 RGB. Depth panels share one colour scale (the 2nd-98th percentile of
-        the valid ground truth); the error panel maps |d - d*| / d* from 0 to 0.5.
-    """
-    if valid.any():
-        low, high = np.percentile(gt[valid], [2, 98])
-    else:
-        low, high = 0.0, 1.0
-    error = np.where(valid, np.abs(pred - gt) / np.maximum(gt, 1e-6), 0.0)
-    panels = [
-        _labelled(rgb, "RGB"),
-        _labelled(_colorize(pred, np.ones_like(valid), low, high, cv2.COLORMAP_TURBO), "prediction"),
-        _labelled(_colorize(gt, gt > 0, low, high, cv2.COLORMAP_TURBO), "ground truth"),
-        _labelled(_colorize(error, valid, 0.0, 0.5, cv2.COLORMAP_INFERNO), "abs rel error 0-0.5"),
-    ]
-    return np.concatenate(panels, axis=1)
-
-
-def structure_figure(rgb: np.ndarray, plane_dev: np.ndarray, line_dev: np.ndarray, max_dev: float = 0.1) -> np.ndarray:
-    """Reliable planes and lines coloured by the prediction's deviation over a grey image.
-
-    Args:
-        rgb: (H, W, 3) uint8.
-        plane_dev: (H, W) per-pixel plane deviation in metres, NaN off reliable planes.
-        line_dev: (H, W) per-pixel line deviation, NaN off reliable lines.
-        max_dev: deviation mapped to the top of the colour scale (default 0.1 m).
-
-    Returns:
-        (H, 2 W, 3) uint8 RGB: planes | lines.
-    """
-    grey = np.repeat(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)[..., None] // 2, 3, axis=2)
-    panels = []
-    for values, title in ((plane_dev, "plane deviation"), (line_dev, "line deviation")):
-        on = np.isfinite(values)
-        panel = grey.copy()
-        panel[on] = _colorize(values, on, 0.0, max_dev, cv2.COLORMAP_TURBO)[on]
-        panels.append(_labelled(panel, f"{title} 0-{max_dev:g} m"))
-    return np.concatenate(panels, axis=1)
-
-
-def write_png(path: str | Path, rgb: np.ndarray) -> Path:
-    """Write an (H, W, 3) uint8 RGB image as PNG (creating the folder)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
-        raise OSError(f"cannot write {path}")
-    return path
 
 
 def pose_report(results: dict) -> str:

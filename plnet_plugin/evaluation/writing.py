@@ -32,7 +32,8 @@ def write_evaluation(results: dict, out: str | Path, name: str = "ours", extra: 
     Returns:
         name -> path of every file written.
     """
-    from plnet_plugin.evaluation.report import depth_figure, markdown_report, structure_figure, write_png
+    from plnet_plugin.evaluation.figures import depth_figure, structure_figure, write_png
+    from plnet_plugin.evaluation.report import markdown_report
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

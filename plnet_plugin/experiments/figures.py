@@ -83,7 +83,7 @@ def demo_figures(examples: dict[str, list[dict]], folder: Path) -> list[Path]:
     Returns:
         The paths written (the point clouds only with matplotlib).
     """
-    from plnet_plugin.evaluation.report import depth_figure, structure_figure, write_png
+    from plnet_plugin.evaluation.figures import depth_figure, structure_figure, write_png
 
     depth_rows, structure_rows = [], []
     for i in range(min(len(v) for v in examples.values())):
