@@ -168,3 +168,24 @@ def test_debug_variable_shows_the_traceback(files):
     assert quiet.stderr.strip().splitlines()[-1].startswith("plnet priors: error: SRC_DIR")
     loud = subprocess.run(argv, capture_output=True, text=True, timeout=120, env={**os.environ, "PLNET_DEBUG": "1"})
     assert loud.returncode == 1 and "Traceback (most recent call last)" in loud.stderr and "ValueError" in loud.stderr
+
+
+def test_checkpoint_errors_keep_torchs_reason_whole_and_never_advise_weights_only_false(tmp_path):
+    import torch
+
+    from plnet_plugin.baseline.checkpoint import CheckpointError, load_checkpoint
+
+    torch.save({"config": argparse.Namespace(a=1)}, tmp_path / "objects.pt")
+    whole = (tmp_path / "objects.pt").read_bytes()
+    (tmp_path / "truncated.pt").write_bytes(whole[: len(whole) // 2])
+    (tmp_path / "empty.pt").write_bytes(b"")
+    reasons = {}
+    for name in ("objects", "truncated", "empty"):
+        with pytest.raises(CheckpointError) as info:
+            load_checkpoint(tmp_path / f"{name}.pt")
+        reasons[name] = str(info.value)
+        assert "\n" not in reasons[name] and "weights_only=False" not in reasons[name]
+        assert "set to `False`" not in reasons[name] and reasons[name].endswith(")")
+    assert "Unsupported global: GLOBAL argparse.Namespace was not an allowed global by default.)" in reasons["objects"]
+    assert "failed finding central directory." in reasons["truncated"]
+    assert "empty or truncated" in reasons["empty"]
