@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import os
 import shlex
 import sys
@@ -97,43 +98,43 @@ def int_at_least(low: int):
     return parse
 
 
-def positive_float(text: str) -> float:
-    """An argparse ``type``: a finite float > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
+def float_at_least(low: float, exclusive: bool = False):
+    """An argparse ``type``: a finite number >= ``low`` (> ``low`` when ``exclusive``)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not math.isfinite(value) or value < low or (exclusive and value == low):
+            raise argparse.ArgumentTypeError(f"must be {'>' if exclusive else '>='} {low:g}, got {text}")
+        return value
+
+    return parse
 
 
-def existing_file(text: str) -> Path:
-    """An argparse ``type``: a path that is an existing file."""
-    path = Path(text)
-    if not path.exists():
-        raise argparse.ArgumentTypeError(f"{text!r} does not exist")
-    if not path.is_file():
-        raise argparse.ArgumentTypeError(f"{text!r} is a folder, expected a file")
-    return path
+#: an argparse ``type``: a finite number > 0
+positive_float = float_at_least(0.0, exclusive=True)
 
 
-def existing_dir(text: str) -> Path:
-    """An argparse ``type``: a path that is an existing folder."""
-    path = Path(text)
-    if not path.exists():
-        raise argparse.ArgumentTypeError(f"{text!r} does not exist")
-    if not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} is a file, expected a folder")
-    return path
+def existing(kind: str | None = None):
+    """An argparse ``type``: a path that exists (and is a ``"file"`` or a ``"folder"`` when given)."""
+
+    def parse(text: str) -> Path:
+        path = Path(text)
+        if not path.exists():
+            raise argparse.ArgumentTypeError(f"{text!r} does not exist")
+        if kind == "file" and not path.is_file():
+            raise argparse.ArgumentTypeError(f"{text!r} is a folder, expected a file")
+        if kind == "folder" and not path.is_dir():
+            raise argparse.ArgumentTypeError(f"{text!r} is a file, expected a folder")
+        return path
+
+    return parse
 
 
-def existing_path(text: str) -> Path:
-    """An argparse ``type``: an existing file or folder."""
-    path = Path(text)
-    if not path.exists():
-        raise argparse.ArgumentTypeError(f"{text!r} does not exist")
-    return path
+#: argparse ``type``s: an existing file, an existing folder
+existing_file, existing_dir = existing("file"), existing("folder")
 
 
 def output_dir(text: str) -> Path:

@@ -87,7 +87,7 @@ PREDICT_CASES = {
     "non-image file": (["{text}"], "notes.txt"),
     "garbage checkpoint": (["{good}", "--checkpoint", "{garbage}"], "corrupt or not a plnet_plugin checkpoint"),
     "checkpoint is a folder": (["{good}", "--checkpoint", "{empty}"], "is a folder, expected a file"),
-    "negative scale": (["{good}", "--scale", "-1"], "argument --scale: must be a positive number"),
+    "negative scale": (["{good}", "--scale", "-1"], "argument --scale: must be > 0, got -1"),
     "three intrinsics": (["{good}", "--intrinsics", "1", "2", "3"], "--intrinsics takes 'fx fy cx cy'"),
     "zero focal length": (["{good}", "--intrinsics", "0", "1", "2", "3"], "fx and fy must be positive"),
     "out is a file": (["{good}", "--out", "{file}"], "argument --out:"),

@@ -30,18 +30,8 @@ def _odd(text: str) -> int:
     return value
 
 
-def _noise(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from plnet_plugin.cli import int_at_least, output_dir, output_file
+    from plnet_plugin.cli import float_at_least, int_at_least, output_dir, output_file
 
     positive = int_at_least(1)
     parser.add_argument("--out", type=output_dir, required=True, help="dataset root; scenes go to OUT/SPLIT/scene_XXXX")
@@ -53,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=positive, default=240, help="image height in pixels")
     parser.add_argument("--width", type=positive, default=320, help="image width in pixels")
     parser.add_argument("--seed", type=int_at_least(0), default=0, help="base seed")
-    parser.add_argument("--noise", type=_noise, default=0.0,
+    parser.add_argument("--noise", type=float_at_least(0.0), default=0.0,
                         help="std of Gaussian sensor noise on [0, 1] colours (0: exact brightness constancy)")
     parser.add_argument("--supersample", type=_odd, default=3,
                         help="rays per pixel along each axis, odd; the colour averages them (3: 9 rays)")
