@@ -16,14 +16,21 @@ hook                           what PLNet does there
                                the cache to the stored file.
 ``plnet_on_batch``             keysets (N_p 4-point, N_l 3-point sets) sampled on the device
                                with the trainer's generator -> ``batch["plnet_keysets"]``
+                               (``PLNetPriors.keysets``)
 ``plnet_make_depth_head``      ``PlanarHead`` (3-channel coefficients, Eq. 6/8) when
                                ``head == "planar"``
 ``plnet_smoothness_loss``      ``L_cos`` on the modulated coefficients, ``w_smooth / 2^s``
                                (0.2 for ``--method plnet``), when ``smoothness == "planar"``
+                               (``PLNetPriors.smoothness``)
 ``plnet_extra_losses``         ``L_pc`` (``w_pc``, 2.0) and ``L_lc`` (``w_lc``, 0.5) on the
                                camera points depth * rays of every trained scale, times
                                ``consistency_warmup(step, prior_warmup)`` (1 by default)
+                               (``PLNetPriors.consistency``)
 =============================  ==============================================================
+
+The terms are those of :class:`~plnet_plugin.objective.PLNetPriors`, built from the config by
+:func:`objective`: the weights, the per-scale weighting, the warm-up and the set sizes live there
+only. The trainer calls the loss hooks scale by scale and averages the terms over its scales.
 
 Any head works with ``L_pc`` / ``L_lc`` (Tab. 3 rows c, d use the disparity head); ``L_cos`` needs
 the planar head.
@@ -37,6 +44,7 @@ from plnet_plugin.baseline.hookspec import hookimpl
 KEYSETS = "plnet_keysets"
 
 _samplers: dict[tuple, object] = {}
+_objectives: dict[tuple, object] = {}
 
 
 def uses_priors(config) -> bool:
@@ -59,6 +67,28 @@ def prior_sampler(config):
     return _samplers[key]
 
 
+def objective(config):
+    """The (per-process, memoised) :class:`~plnet_plugin.objective.PLNetPriors` of a config.
+
+    Its weights are ``w_smooth`` for L_cos when ``smoothness == "planar"`` (else 0), ``w_pc`` and
+    ``w_lc``; its scales are ``config.scales`` and its warm-up ``config.prior_warmup``.
+    """
+    from plnet_plugin.objective import PLNetPriors, PriorWeights
+
+    cos = config.w_smooth if config.smoothness == "planar" else 0.0
+    key = (cos, config.w_pc, config.w_lc, config.num_plane_sets, config.num_line_sets, tuple(config.scales),
+           config.prior_warmup)
+    if key not in _objectives:
+        _objectives[key] = PLNetPriors(
+            PriorWeights(cos=cos, pc=config.w_pc, lc=config.w_lc),
+            num_plane_sets=config.num_plane_sets,
+            num_line_sets=config.num_line_sets,
+            scales=tuple(config.scales),
+            warmup_steps=config.prior_warmup,
+        )
+    return _objectives[key]
+
+
 @hookimpl
 def plnet_prepare_sample(sample, config):
     if not uses_priors(config) or ("plane_labels" in sample and "line_labels" in sample):
@@ -73,9 +103,7 @@ def plnet_on_batch(batch, config, generator):
     missing = [k for k in ("plane_labels", "line_labels") if k not in batch]
     if missing:
         raise ValueError(f"the PLNet adapter needs batch {missing}; the dataset must call the prepare hook")
-    batch[KEYSETS] = prior_sampler(config).keysets(
-        batch["plane_labels"], batch["line_labels"], generator=generator
-    )
+    batch[KEYSETS] = objective(config).keysets(batch["plane_labels"], batch["line_labels"], generator=generator)
 
 
 @hookimpl
@@ -95,28 +123,12 @@ def plnet_smoothness_loss(head, image, scale, config):
         return {}
     if "coeff" not in head:
         raise ValueError("--smoothness planar (L_cos) needs the planar head (--head planar)")
-    from plnet_plugin.losses.smoothness import planar_smoothness
-
-    return {"L_cos": config.w_smooth / 2**scale * planar_smoothness(head["coeff"], image)}
+    return {"L_cos": objective(config).smoothness(head["coeff"], image, scale)}
 
 
 @hookimpl
 def plnet_extra_losses(outputs, batch, scale, config, step):
     if not uses_priors(config):
         return {}
-    from plnet_plugin.losses.line import line_consistency
-    from plnet_plugin.losses.plane import plane_consistency
-    from plnet_plugin.objective import consistency_warmup
-
-    keysets = batch[KEYSETS]
-    ramp = consistency_warmup(step, config.prior_warmup)
-    terms = {}
-    if config.w_pc:
-        terms["L_pc"] = ramp * config.w_pc * plane_consistency(
-            outputs["points"], num_sets=config.num_plane_sets, keysets=keysets["plane"]
-        )
-    if config.w_lc:
-        terms["L_lc"] = ramp * config.w_lc * line_consistency(
-            outputs["points"], num_sets=config.num_line_sets, keysets=keysets["line"]
-        )
-    return terms
+    terms = objective(config).consistency(outputs["points"], batch[KEYSETS], step)
+    return {f"L_{name}": value for name, value in terms.items()}

@@ -43,7 +43,7 @@ while step < args.steps:
             for i, offset in enumerate(sample["offsets"][0].tolist(), start=1)
         ], dim=1)
         batch = {"K": K, "image": frames[:, 0], "plane_labels": sample["plane_labels"], "line_labels": sample["line_labels"]}
-        terms = priors(outputs, batch)
+        terms = priors(outputs, batch, step=step)
         loss = photometric_loss(frames[:, 0], warped) + terms["total"]
         optimizer.zero_grad()
         loss.backward()

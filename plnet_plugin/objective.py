@@ -1,10 +1,12 @@
-"""A framework-free training-step API: PLNet's prior losses from whatever a training loop has.
+"""The PLNet objective: PLNet's prior losses for one training step of any loop.
 
-:class:`PLNetPriors` is one module a custom loop calls once per step, next to its own photometric
-loss::
+:class:`PLNetPriors` is the one place where the prior terms are weighted: the paper's weights, the
+per-scale ``w / 2**s`` weighting of the smoothness terms (:func:`scale_weight`), the optional
+warm-up of the consistency weights (:func:`consistency_warmup`) and the point-set sizes. A custom
+loop calls it once per step, next to its own photometric loss::
 
     priors = pp.PLNetPriors()                      # the paper's weights, scale 0 only
-    terms = priors(outputs, batch)                 # {"loss/cos", "loss/pc", "loss/lc", "total"}
+    terms = priors(outputs, batch, step=step)      # {"loss/cos", "loss/pc", "loss/lc", "total"}
     (photometric + terms["total"]).backward()
 
 It computes, for each scale s in ``scales``, the planar smoothness L_cos (Eq. 7) on the plane
@@ -13,6 +15,10 @@ and L_lc (Eq. 10) on the camera points of that scale's depth (upsampled as inver
 label maps' resolution when it is coarser), optionally P2Net's superpixel plane loss L_ssp; each
 term is averaged over the scales, like the paper's total loss. The point sets are drawn once per
 call and shared by all scales.
+
+A loop that calls its loss terms scale by scale (the bundled trainer's hooks,
+:mod:`plnet_plugin.adapters.plnet`) uses the same object's parts: :meth:`PLNetPriors.keysets` once
+per batch, then :meth:`PLNetPriors.smoothness` and :meth:`PLNetPriors.consistency` per scale.
 """
 
 from __future__ import annotations
@@ -29,11 +35,8 @@ from plnet_plugin.geometry import backproject, pixel_rays
 from plnet_plugin.losses.line import line_consistency
 from plnet_plugin.losses.plane import plane_consistency
 from plnet_plugin.losses.smoothness import planar_smoothness
-from plnet_plugin.sampling import sample_point_sets
+from plnet_plugin.sampling import sample_keysets
 from plnet_plugin.validation import check_intrinsics, check_labels, check_tensor
-
-#: pixels per point set of L_pc (tetrahedra) and L_lc (triangles)
-PLANE_SET_SIZE, LINE_SET_SIZE = 4, 3
 
 
 @dataclass(frozen=True)
@@ -76,9 +79,8 @@ def consistency_warmup(step: int, warmup_steps: int) -> float:
     ``warmup_steps = N > 0`` the factor rises linearly from 0 at step 0 to 1 at step N and stays
     there, so the photometric loss shapes the depth before the consistency terms, whose trivial
     minimiser is a single plane, can pull an untrained network flat (docs/experiments.md, 3.7).
-    The bundled trainer applies it through ``TrainConfig.prior_warmup``; a custom loop with
-    :class:`PLNetPriors` weights its terms itself, e.g.
-    ``terms["loss/cos"] + consistency_warmup(step, N) * (terms["loss/pc"] + terms["loss/lc"])``.
+    :class:`PLNetPriors` applies it with ``PLNetPriors(warmup_steps=N)`` to the step it is called
+    with; the bundled trainer's ``TrainConfig.prior_warmup`` sets N.
 
     Args:
         step: optimiser steps completed before this one (0 on the first step).
@@ -94,6 +96,19 @@ def consistency_warmup(step: int, warmup_steps: int) -> float:
     if step < 0 or warmup_steps < 0:
         raise ValueError(f"step and warmup_steps must be >= 0, got {step} and {warmup_steps}")
     return 1.0 if warmup_steps == 0 else min(1.0, step / warmup_steps)
+
+
+def scale_weight(weight: float, scale: int) -> float:
+    """Weight ``weight / 2**scale`` of a smoothness term at decoder scale s (Monodepth2's, PLNet's).
+
+    Both L_ds (the baseline) and L_cos (Eq. 7) are weighted this way at the coarser scales of a
+    multi-scale decoder; scale 0 keeps ``weight``.
+
+    Example:
+        >>> [scale_weight(0.2, s) for s in range(3)]
+        [0.2, 0.1, 0.05]
+    """
+    return weight / 2**scale
 
 
 def _per_scale(value, name: str) -> dict[int, torch.Tensor]:
@@ -149,8 +164,10 @@ class PLNetPriors(nn.Module):
         extract_labels: when the batch has no label maps, compute them from ``batch["image"]``
             with :class:`~plnet_plugin.priors.sampler.PriorMaskSampler` (superpixels and LSD
             lines, on the CPU, ~0.1-0.5 s per image). False (default): missing labels are an error.
+        warmup_steps: N of :func:`consistency_warmup`: the L_pc and L_lc weights rise linearly
+            from 0 at step 0 to their value at step N (0, the paper's: full weight from the start).
 
-    ``forward(outputs, batch, generator=None)``:
+    ``forward(outputs, batch, generator=None, step=0)``:
 
     - ``outputs``: either ``{scale: head dict}`` as returned by
       :func:`~plnet_plugin.head.wrap_depth_net` (a head dict holds ``"coeff"`` (B, 3, h, w) and
@@ -162,11 +179,16 @@ class PLNetPriors(nn.Module):
       antialiasing to each scale); ``"plane_labels"`` (L_pc, L_ssp) and ``"line_labels"`` (L_lc),
       integer (B, H, W), 0 = none. Other keys are ignored.
     - ``generator``: ``torch.Generator`` on the labels' device for reproducible point sets.
+    - ``step``: optimiser steps completed before this one, for ``warmup_steps``.
 
     Returns:
         dict of scalar tensors: ``"loss/cos"``, ``"loss/pc"``, ``"loss/lc"``, ``"loss/ssp"`` for the
         terms with a positive weight, each already weighted and averaged over ``scales``, and
         ``"total"``, their sum (a zero when every weight is 0).
+
+    The parts, for a loop that computes its terms scale by scale (the bundled trainer):
+    :meth:`keysets` draws the point sets of a batch, :meth:`smoothness` is the weighted L_cos of
+    one scale, :meth:`consistency` the weighted, warmed-up L_pc and L_lc of one scale's points.
 
     Example:
         >>> import torch, plnet_plugin as pp
@@ -175,7 +197,8 @@ class PLNetPriors(nn.Module):
         >>> out = head(torch.randn(1, 4, 12, 16), pp.pixel_rays(K, 12, 16))
         >>> labels = torch.ones(1, 12, 16, dtype=torch.long)
         >>> batch = {"K": K, "image": torch.rand(1, 3, 12, 16), "plane_labels": labels, "line_labels": labels}
-        >>> terms = PLNetPriors(num_plane_sets=32, num_line_sets=8)({0: out}, batch)
+        >>> priors = PLNetPriors(num_plane_sets=32, num_line_sets=8, warmup_steps=100)
+        >>> terms = priors({0: out}, batch, step=50)     # L_pc and L_lc at half their weight
         >>> sorted(terms)
         ['loss/cos', 'loss/lc', 'loss/pc', 'total']
         >>> terms["total"].backward()
@@ -189,6 +212,7 @@ class PLNetPriors(nn.Module):
         scales: tuple[int, ...] = (0,),
         normalize: bool = True,
         extract_labels: bool = False,
+        warmup_steps: int = 0,
     ) -> None:
         super().__init__()
         if not isinstance(weights, PriorWeights):
@@ -198,12 +222,15 @@ class PLNetPriors(nn.Module):
         scales = tuple(int(s) for s in scales)
         if not scales or min(scales) < 0 or len(set(scales)) != len(scales):
             raise ValueError(f"scales must be distinct non-negative integers, got {scales}")
+        if int(warmup_steps) < 0:
+            raise ValueError(f"warmup_steps must be >= 0, got {warmup_steps}")
         self.weights = weights
         self.num_plane_sets = int(num_plane_sets)
         self.num_line_sets = int(num_line_sets)
         self.scales = scales
         self.normalize = normalize
         self.extract_labels = extract_labels
+        self.warmup_steps = int(warmup_steps)
         self._label_sampler = None
         self.ssp_loss = None
         if weights.ssp > 0:
@@ -211,7 +238,9 @@ class PLNetPriors(nn.Module):
 
             self.ssp_loss = SuperpixelPlaneLoss()
 
-    def forward(self, outputs: Mapping, batch: Mapping, generator: torch.Generator | None = None) -> dict:
+    def forward(
+        self, outputs: Mapping, batch: Mapping, generator: torch.Generator | None = None, step: int = 0
+    ) -> dict:
         if not isinstance(batch, Mapping):
             raise ValueError(f"batch must be a dict, got {type(batch).__name__}")
         found = _outputs_by_key(outputs)
@@ -220,12 +249,56 @@ class PLNetPriors(nn.Module):
         if "cos" in active:
             terms["loss/cos"] = self._smoothness(found["coeff"], batch)
         if {"pc", "lc", "ssp"} & set(active):
-            terms.update(self._geometric(found["depth"], batch, active, generator))
+            terms.update(self._geometric(found["depth"], batch, active, generator, step))
         if terms:
             terms["total"] = torch.stack(list(terms.values())).sum()
         else:
             reference = next(t for per_scale in found.values() for t in per_scale.values())
             terms["total"] = reference.new_zeros(())
+        return terms
+
+    def keysets(
+        self,
+        plane_labels: torch.Tensor | None,
+        line_labels: torch.Tensor | None,
+        generator: torch.Generator | None = None,
+        plane_index: tuple[torch.Tensor, torch.Tensor] | None = None,
+        line_index: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """The point sets of a batch: ``{"plane": (idx, valid), "line": (idx, valid)}``.
+
+        N_p tetrahedra on ``plane_labels`` and N_l triangles on ``line_labels`` (integer (B, H, W),
+        a map given as None is skipped), drawn with
+        :func:`~plnet_plugin.sampling.sample_keysets` on the labels' device.
+        """
+        return sample_keysets(
+            plane_labels, line_labels, self.num_plane_sets, self.num_line_sets, generator, plane_index, line_index
+        )
+
+    def smoothness(self, coeff: torch.Tensor, image: torch.Tensor, scale: int) -> torch.Tensor:
+        """Weighted L_cos of one scale: ``scale_weight(cos, scale) * planar_smoothness(coeff, image)``.
+
+        ``coeff`` (B, 3, h, w) plane coefficients and ``image`` (B, 3, h, w) the target at that
+        resolution (Eq. 7).
+        """
+        return scale_weight(self.weights.cos, scale) * planar_smoothness(coeff, image)
+
+    def consistency(self, points: torch.Tensor, keysets: Mapping, step: int = 0) -> dict[str, torch.Tensor]:
+        """Weighted L_pc and L_lc of one scale's camera points (B, 3, H, W) on a batch's keysets.
+
+        Each weight is multiplied by ``consistency_warmup(step, warmup_steps)``. Returns
+        ``{"pc": ..., "lc": ...}`` for the terms with a positive weight.
+        """
+        ramp = consistency_warmup(step, self.warmup_steps)
+        terms = {}
+        if self.weights.pc > 0:
+            terms["pc"] = ramp * self.weights.pc * plane_consistency(
+                points, normalize=self.normalize, keysets=keysets["plane"]
+            )
+        if self.weights.lc > 0:
+            terms["lc"] = ramp * self.weights.lc * line_consistency(
+                points, normalize=self.normalize, keysets=keysets["line"]
+            )
         return terms
 
     def _smoothness(self, coeff: dict[int, torch.Tensor], batch: Mapping) -> torch.Tensor:
@@ -245,7 +318,7 @@ class PLNetPriors(nn.Module):
             check_tensor(image, "batch['image']", 4, channels=3)
             if image.shape[-2:] != coeff[s].shape[-2:]:
                 image = F.interpolate(image, coeff[s].shape[-2:], mode="bilinear", align_corners=False, antialias=True)
-            values.append(self.weights.cos / 2**s * planar_smoothness(coeff[s], image))
+            values.append(self.smoothness(coeff[s], image, s))
         return torch.stack(values).mean()
 
     def _labels(self, batch: Mapping, device: torch.device) -> tuple[torch.Tensor | None, torch.Tensor | None]:
@@ -266,7 +339,7 @@ class PLNetPriors(nn.Module):
             labels.append(value)
         return labels[0], labels[1]
 
-    def _geometric(self, depth: dict[int, torch.Tensor], batch: Mapping, active, generator) -> dict:
+    def _geometric(self, depth: dict[int, torch.Tensor], batch: Mapping, active, generator, step: int) -> dict:
         names = [n for n in ("pc", "lc", "ssp") if n in active]
         _require(depth, self.scales, "depth", names[0])
         if "K" not in batch:
@@ -285,23 +358,15 @@ class PLNetPriors(nn.Module):
         height, width = labels.shape[-2:]
         K = check_intrinsics(batch["K"]).to(device=device, dtype=depth[self.scales[0]].dtype)
         rays = pixel_rays(K, height, width)
-        keysets = {}
-        if "pc" in names:
-            keysets["pc"] = sample_point_sets(plane_labels, self.num_plane_sets, PLANE_SET_SIZE, generator=generator)
-        if "lc" in names:
-            keysets["lc"] = sample_point_sets(line_labels, self.num_line_sets, LINE_SET_SIZE, generator=generator)
+        keysets = self.keysets(plane_labels if "pc" in names else None, line_labels if "lc" in names else None, generator)
         values: dict[str, list[torch.Tensor]] = {name: [] for name in names}
         for s in self.scales:
             full = self._full_resolution(depth[s], s, height, width)
-            points = backproject(full, rays)
-            if "pc" in names:
-                values["pc"].append(plane_consistency(points, normalize=self.normalize, keysets=keysets["pc"]))
-            if "lc" in names:
-                values["lc"].append(line_consistency(points, normalize=self.normalize, keysets=keysets["lc"]))
+            for name, value in self.consistency(backproject(full, rays), keysets, step).items():
+                values[name].append(value)
             if "ssp" in names:
-                values["ssp"].append(self.ssp_loss(full, rays, plane_labels))
-        weights = {"pc": self.weights.pc, "lc": self.weights.lc, "ssp": self.weights.ssp}
-        return {f"loss/{n}": weights[n] * torch.stack(values[n]).mean() for n in names}
+                values["ssp"].append(self.weights.ssp * self.ssp_loss(full, rays, plane_labels))
+        return {f"loss/{n}": torch.stack(values[n]).mean() for n in names}
 
     @staticmethod
     def _full_resolution(depth: torch.Tensor, scale: int, height: int, width: int) -> torch.Tensor:

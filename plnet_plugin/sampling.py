@@ -16,6 +16,12 @@ import torch
 
 from plnet_plugin.validation import check_labels
 
+#: pixels per point set: tetrahedra for L_pc (Eq. 9), triangles for L_lc (Eq. 10)
+PLANE_SET_SIZE, LINE_SET_SIZE = 4, 3
+
+#: a pair of precomputed ``(idx, valid)`` keysets, or ``(order, counts)`` instance indices
+Pair = tuple[torch.Tensor, torch.Tensor]
+
 
 def instance_index(labels: torch.Tensor, max_ids: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
     """Precompute what :func:`sample_point_sets` needs from a label map: sort order and counts.
@@ -111,8 +117,8 @@ def sample_point_sets(
     num_sets: int,
     set_size: int,
     generator: torch.Generator | None = None,
-    index: tuple[torch.Tensor, torch.Tensor] | None = None,
-) -> tuple[torch.Tensor, torch.Tensor]:
+    index: Pair | None = None,
+) -> Pair:
     """Draw ``num_sets`` sets of ``set_size`` pixels per image, each set inside one instance.
 
     Pixels are drawn uniformly with replacement inside the instance; the number of sets per
@@ -121,7 +127,7 @@ def sample_point_sets(
     Args:
         labels: integer (B, H, W) instance ids, 0 = none (non-negative).
         num_sets: sets per image (N_p = 512 for planes, N_l = 128 for lines in the paper).
-        set_size: pixels per set (4 for planes, 3 for lines).
+        set_size: pixels per set (:data:`PLANE_SET_SIZE` = 4 for planes, :data:`LINE_SET_SIZE` = 3 for lines).
         generator: a ``torch.Generator`` on the labels' device, for reproducible draws.
         index: optional ``(order, counts)`` from :func:`instance_index` of these labels, as
             (B, H*W) and (B, max_ids) tensors; skips the sort and the histogram.
@@ -166,3 +172,42 @@ def sample_point_sets(
     image = (slot_ids // num_ids).unsqueeze(1)
     idx = order.reshape(-1)[image * pixels + starts.unsqueeze(1) + ranks]
     return idx.view(batch, num_sets, set_size), valid
+
+
+def sample_keysets(
+    plane_labels: torch.Tensor | None,
+    line_labels: torch.Tensor | None,
+    num_plane_sets: int = 512,
+    num_line_sets: int = 128,
+    generator: torch.Generator | None = None,
+    plane_index: Pair | None = None,
+    line_index: Pair | None = None,
+) -> dict[str, Pair]:
+    """The keysets of one training step: N_p tetrahedra on the planes, then N_l triangles on the lines.
+
+    Plane sets are drawn first, so a step's draws from ``generator`` do not depend on which
+    caller asks. A label map given as None is skipped (its key is absent).
+
+    Args:
+        plane_labels, line_labels: integer (B, H, W) instance ids, 0 = none, or None.
+        num_plane_sets, num_line_sets: sets per image, N_p = 512 and N_l = 128 (Sec. 4.1).
+        generator: a ``torch.Generator`` on the labels' device.
+        plane_index, line_index: optional :func:`instance_index` results of the label maps.
+
+    Returns:
+        ``{"plane": (idx (B, N_p, 4), valid (B,)), "line": (idx (B, N_l, 3), valid (B,))}`` for the
+        ``keysets=`` argument of :func:`~plnet_plugin.losses.plane.plane_consistency` and
+        :func:`~plnet_plugin.losses.line.line_consistency`.
+
+    Example:
+        >>> labels = torch.ones(1, 4, 4, dtype=torch.long)
+        >>> keys = sample_keysets(labels, labels, 8, 2)
+        >>> keys["plane"][0].shape, keys["line"][0].shape
+        (torch.Size([1, 8, 4]), torch.Size([1, 2, 3]))
+    """
+    keysets = {}
+    if plane_labels is not None:
+        keysets["plane"] = sample_point_sets(plane_labels, num_plane_sets, PLANE_SET_SIZE, generator, plane_index)
+    if line_labels is not None:
+        keysets["line"] = sample_point_sets(line_labels, num_line_sets, LINE_SET_SIZE, generator, line_index)
+    return keysets

@@ -126,3 +126,49 @@ def test_gt_prior_labels_example_plugin_replaces_the_pseudo_labels(tmp_path, mon
             assert torch.equal(prepared["line_labels"], sample["line_gt"])
     with pytest.raises(ValueError, match="plane_gt"):
         make_plugin_manager(["gt_prior_labels"]).hook.plnet_prepare_sample(sample={"color": None}, config=config)
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [
+        {"method": "plnet", "scales": [0, 1], "prior_warmup": 4},
+        {"method": "baseline", "photometric": "sum", "scales": [0, 1, 2], "w_pc": 2.0, "w_lc": 0.5},
+    ],
+)
+def test_trainer_terms_equal_the_loss_functions_called_directly(tmp_path, video, flags):
+    """The bundled trainer's prior and smoothness terms on a fixed batch, recomputed from the loss
+    functions: w / 2**s per scale for the smoothness, the warm-up factor on L_pc and L_lc, the
+    keysets drawn plane first from the trainer's generator, and the mean over the scales."""
+    from plnet_plugin.losses.line import line_consistency
+    from plnet_plugin.losses.plane import plane_consistency
+    from plnet_plugin.losses.smoothness import disparity_smoothness, planar_smoothness
+    from plnet_plugin.sampling import sample_point_sets
+
+    cfg = tiny_config(tmp_path, video, augment=False, num_plane_sets=64, num_line_sets=32, **flags)
+    trainer = Trainer(cfg)
+    trainer.step = 2
+    batch = trainer.to_device(next(iter(trainer.make_loader(0, 0))))
+    generator = torch.Generator().set_state(trainer.generator.get_state())
+    trainer.pm.hook.plnet_on_batch(batch=batch, config=trainer.cfg, generator=trainer.generator)
+    with torch.no_grad():
+        _, terms, outputs = trainer.compute_losses(batch)
+        plane_sets = sample_point_sets(batch["plane_labels"], 64, 4, generator=generator)
+        line_sets = sample_point_sets(batch["line_labels"], 32, 3, generator=generator)
+        ramp = min(1.0, 2 / trainer.cfg.prior_warmup) if trainer.cfg.prior_warmup else 1.0
+        expected = {"L_pc": 0.0, "L_lc": 0.0, "L_smooth": 0.0}
+        scales = trainer.cfg.scales
+        for s in scales:
+            head, points = outputs[s]["head"], outputs[s]["points"]
+            image = torch.nn.functional.interpolate(batch["color"][:, 0], head["disp"].shape[-2:], mode="area")
+            smooth = (planar_smoothness(head["coeff"], image) if trainer.cfg.smoothness == "planar"
+                      else disparity_smoothness(head["disp"], image))
+            expected["L_smooth"] += trainer.cfg.w_smooth / 2**s * smooth / len(scales)
+            expected["L_pc"] += ramp * 2.0 * plane_consistency(points, keysets=plane_sets) / len(scales)
+            expected["L_lc"] += ramp * 0.5 * line_consistency(points, keysets=line_sets) / len(scales)
+    smooth_name = "L_cos" if trainer.cfg.smoothness == "planar" else "L_ds"
+    assert ramp == (0.5 if trainer.cfg.prior_warmup else 1.0)
+    assert set(terms) == {"L_pe", smooth_name, "L_pc", "L_lc"}
+    for name, value in expected.items():
+        got = terms[smooth_name if name == "L_smooth" else name]
+        assert float(value) > 0
+        torch.testing.assert_close(got, value, rtol=1e-6, atol=0)

@@ -130,6 +130,23 @@ def test_plnet_trainer_depth_is_planar_head_depth_and_losses_add_the_priors():
     assert losses["loss/pc"].item() > 0 and losses["loss/lc"].item() > 0
 
 
+def test_warmup_follows_the_trainers_step():
+    trainer = make_trainer()
+    md2.attach(trainer, dataset=(PlaneSamples(), PlaneSamples(2)), frame_step=1, warmup_steps=4)
+    inputs = next(iter(trainer.train_loader))
+    outputs, _ = trainer.process_batch(inputs)
+    terms = {}
+    for step in (0, 1, 4):
+        trainer.step = step
+        trainer.plnet.generator.manual_seed(0)   # the same point sets at every step
+        with torch.no_grad():
+            terms[step] = trainer.compute_losses(inputs, outputs)
+    for name in ("loss/pc", "loss/lc"):
+        assert terms[0][name].item() == 0.0 and terms[4][name].item() > 0
+        torch.testing.assert_close(terms[1][name], terms[4][name] / 4)
+    torch.testing.assert_close(terms[0]["loss/cos"], terms[4]["loss/cos"], rtol=0, atol=0)
+
+
 def test_plnet_train_runs_the_trainers_own_loop_and_updates_the_heads():
     trainer = make_trainer()
     attachment = md2.attach(trainer, dataset=(PlaneSamples(), PlaneSamples(2)), frame_step=1)

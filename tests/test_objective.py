@@ -231,3 +231,45 @@ def test_ssp_term_is_p2nets_loss_weighted():
     torch.testing.assert_close(terms["loss/ssp"], expected)
     terms["total"].backward()
     assert depth.grad.abs().sum() > 0
+
+
+def test_warmup_scales_the_consistency_terms_by_the_step():
+    outputs, _ = head_outputs()
+    batch = make_batch()
+    full = PLNetPriors()(outputs, batch, generator=torch.Generator().manual_seed(5))
+    ramped = PLNetPriors(warmup_steps=8)
+    for step, factor in ((0, 0.0), (2, 0.25), (8, 1.0), (30, 1.0)):
+        terms = ramped(outputs, batch, generator=torch.Generator().manual_seed(5), step=step)
+        torch.testing.assert_close(terms["loss/cos"], full["loss/cos"], rtol=0, atol=0)
+        for name in ("loss/pc", "loss/lc"):
+            torch.testing.assert_close(terms[name], factor * full[name])
+    with pytest.raises(ValueError, match="warmup_steps"):
+        PLNetPriors(warmup_steps=-1)
+
+
+def test_the_per_scale_parts_add_up_to_the_call():
+    """keysets once, then smoothness and consistency scale by scale: the trainer's way of calling."""
+    outputs, _ = head_outputs(scales=(0, 1))
+    batch = make_batch()
+    priors = PLNetPriors(scales=(0, 1), warmup_steps=4)
+    terms = priors(outputs, batch, generator=torch.Generator().manual_seed(9), step=1)
+    keysets = priors.keysets(batch["plane_labels"], batch["line_labels"], torch.Generator().manual_seed(9))
+    assert keysets["plane"][0].shape == (2, 512, 4) and keysets["line"][0].shape == (2, 128, 3)
+    rays = pp.pixel_rays(batch["K"], H, W)
+    parts = {"cos": [], "pc": [], "lc": []}
+    for s in (0, 1):
+        image = F.interpolate(batch["image"], (H // 2**s, W // 2**s), mode="bilinear", align_corners=False,
+                              antialias=True) if s else batch["image"]
+        parts["cos"].append(priors.smoothness(outputs[s]["coeff"], image, s))
+        depth = outputs[s]["depth"] if s == 0 else 1 / F.interpolate(1 / outputs[s]["depth"], (H, W), mode="bilinear")
+        for name, value in priors.consistency(pp.backproject(depth, rays), keysets, step=1).items():
+            parts[name].append(value)
+    torch.testing.assert_close(parts["cos"][1], 0.1 * pp.planar_smoothness(outputs[1]["coeff"], image))
+    for name, values in parts.items():
+        torch.testing.assert_close(terms[f"loss/{name}"], torch.stack(values).mean())
+
+
+def test_scale_weight_halves_per_scale():
+    from plnet_plugin.objective import scale_weight
+
+    assert [scale_weight(1e-3, s) for s in range(4)] == [1e-3, 5e-4, 2.5e-4, 1.25e-4]

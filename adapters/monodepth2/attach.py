@@ -121,7 +121,7 @@ def _attach_plnet(trainer, priors: PLNetPriors, modulation: bool, bounded: bool,
             "coeff": {s: outputs[("coeff", s)] for s in opt.scales},
             "depth": {s: outputs[("depth", 0, s)] for s in opt.scales},
         }
-        terms = priors(predictions, batch, generator=generator)
+        terms = priors(predictions, batch, generator=generator, step=getattr(trainer, "step", 0))
         losses["loss"] = losses["loss"] + terms.pop("total")
         losses.update(terms)
         return losses
@@ -145,6 +145,7 @@ def attach(
     modulation: bool = True,
     bounded: bool = False,
     extract_labels: bool = False,
+    warmup_steps: int = 0,
     feature_modules: Mapping[int, str] | None = None,
     in_channels: Mapping[int, int] | None = None,
     seed: int = 0,
@@ -171,6 +172,9 @@ def attach(
         modulation, bounded, feature_modules, in_channels: see :class:`PlanarDisparityDecoder`.
         extract_labels: compute the label maps on the fly from ``("color", 0, 0)`` when the
             loaders do not provide them (slow; see :class:`PLNetPriors`).
+        warmup_steps: ramp the L_pc and L_lc weights up from 0 over the trainer's first N steps
+            (``trainer.step``; see :func:`~plnet_plugin.objective.consistency_warmup`); 0, the
+            paper's, applies them fully from the start.
         seed: seeds the loaders' shuffling, the augmentation and the point sets.
 
     Returns:
@@ -192,7 +196,8 @@ def attach(
     opt = trainer.opt
     priors = None
     if method == "plnet":
-        priors = PLNetPriors(weights, num_plane_sets, num_line_sets, tuple(opt.scales), extract_labels=extract_labels)
+        priors = PLNetPriors(weights, num_plane_sets, num_line_sets, tuple(opt.scales), extract_labels=extract_labels,
+                             warmup_steps=warmup_steps)
     train_inputs = val_inputs = None
     if dataset is not None:
         if isinstance(dataset, str):

@@ -10,6 +10,7 @@ from __future__ import annotations
 from plnet_plugin.baseline.decoder import DisparityHead
 from plnet_plugin.baseline.hookspec import hookimpl
 from plnet_plugin.baseline.photometric import photometric_loss
+from plnet_plugin.objective import scale_weight
 
 
 @hookimpl(trylast=True)
@@ -32,4 +33,4 @@ def plnet_smoothness_loss(head, image, scale, config):
         return None
     from plnet_plugin.losses.smoothness import disparity_smoothness
 
-    return {"L_ds": config.w_smooth / 2**scale * disparity_smoothness(head["disp"], image)}
+    return {"L_ds": scale_weight(config.w_smooth, scale) * disparity_smoothness(head["disp"], image)}

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import torch
+
 from plnet_plugin.losses.point_sets import Keysets, PointSetLoss, point_set_loss
+from plnet_plugin.sampling import LINE_SET_SIZE
 
 
 def triangle_area2(sets: torch.Tensor) -> torch.Tensor:
@@ -45,7 +47,7 @@ def line_consistency(
         >>> float(line_consistency(pp.backproject(depth, rays), labels)) < 1e-6   # its 3-D points are collinear
         True
     """
-    return point_set_loss(points, labels, triangle_area2, 3, num_sets, normalize, generator, keysets)
+    return point_set_loss(points, labels, triangle_area2, LINE_SET_SIZE, num_sets, normalize, generator, keysets)
 
 
 class LineConsistency(PointSetLoss):

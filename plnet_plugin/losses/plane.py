@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import torch
+
 from plnet_plugin.losses.point_sets import Keysets, PointSetLoss, point_set_loss
+from plnet_plugin.sampling import PLANE_SET_SIZE
 
 
 def tetrahedron_volume6(sets: torch.Tensor) -> torch.Tensor:
@@ -47,7 +49,7 @@ def plane_consistency(
         >>> float(plane_consistency(flat, labels)) < 1e-6
         True
     """
-    return point_set_loss(points, labels, tetrahedron_volume6, 4, num_sets, normalize, generator, keysets)
+    return point_set_loss(points, labels, tetrahedron_volume6, PLANE_SET_SIZE, num_sets, normalize, generator, keysets)
 
 
 class PlaneConsistency(PointSetLoss):

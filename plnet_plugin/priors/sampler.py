@@ -16,7 +16,7 @@ from plnet_plugin.priors.cache import (
     read_rgb,
     write_label_png,
 )
-from plnet_plugin.sampling import sample_point_sets
+from plnet_plugin.sampling import sample_keysets
 from plnet_plugin.validation import check_labels, check_tensor
 
 
@@ -164,7 +164,6 @@ class PriorMaskSampler:
         """
         check_labels(plane_labels, "plane_labels")
         check_labels(line_labels, "line_labels")
-        return {
-            "plane": sample_point_sets(plane_labels, self.num_plane_sets, 4, generator, plane_index),
-            "line": sample_point_sets(line_labels, self.num_line_sets, 3, generator, line_index),
-        }
+        return sample_keysets(
+            plane_labels, line_labels, self.num_plane_sets, self.num_line_sets, generator, plane_index, line_index
+        )
