@@ -1,4 +1,4 @@
-"""Depth metrics against hand computations (reference notes section 4)."""
+"""Depth metrics against hand computations (the metrics of PLNet's Tab. 1)."""
 
 import math
 

@@ -92,7 +92,8 @@ class TrainConfig:
                                 "the paper)")
     num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
-    prior_cache: bool = _opt(True, "read/write prior label maps next to the images")
+    prior_cache: bool = _opt(True, "read the prior label maps cached by plnet priors (missing ones are computed, "
+                                "never written)")
     # optimisation
     batch_size: int | None = _opt(None, "images per step (per process under DDP)")
     lr: float = _opt(1e-4, "Adam learning rate")

@@ -8,7 +8,8 @@ Two readers return the same evaluation samples:
   test indices (``testNdxs``, 1-based) of the official ``splits.mat``. HDF5 stores the MATLAB arrays
   transposed: ``images`` is (N, 3, W, H) uint8 and ``depths`` (N, W, H) float32 metres.
 
-Protocols (reference notes section 4), chosen with ``protocol``:
+Protocols (PLNet's and P²Net's NYU evaluation: HalleyJiang/PLNet ``evaluate_nyu_depth.py`` at
+fa00755, svip-lab/Indoor-SfMLearner ``evaluation/nyuv2_eval_depth.py`` at efc8cdc), chosen with ``protocol``:
 
 * ``"plnet"`` (default): the 16-px border is cropped from image and depth (608x448, K's principal
   point shifted by -16); ``eval_mask`` is the Eigen crop, rows 44:471 and cols 40:601 of 640x480,

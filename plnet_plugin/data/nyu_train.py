@@ -8,8 +8,8 @@ preprocessing kept it, a 16-bit ``.png`` depth (mm) with the same stem::
 
 Every frame is cropped by 16 px on each side (608x448, the white border of the Kinect
 registration), then resized to the training size (288x384 by default). The intrinsics are the
-Kinect colour camera's (reference-notes §1) with the principal point shifted by the crop, then
-scaled: at 384x288 fx 327.70, fy 333.94, cx 195.53, cy 152.83.
+Kinect colour camera's (:data:`NYU_INTRINSICS`, 640x480) with the principal point shifted by the
+crop, then scaled: at 384x288 fx 327.70, fy 333.94, cx 195.53, cy 152.83.
 
 Source frames are at ±10 raw frames (3 frames) or ±10, ±20 (5 frames), counted in frame
 numbers, so gaps in the numbering are honoured. With a split file (``scene frame`` a line) only

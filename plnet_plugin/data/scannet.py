@@ -1,4 +1,4 @@
-"""ScanNet test sets of the transfer experiment (PLNet Tab. 4, P²Net's protocol; reference notes section 4).
+"""ScanNet test sets of the transfer experiment (PLNet Tab. 4, P²Net's protocol).
 
 :class:`ScanNetDepthTest` reads the 533-image depth test set as flat files::
 

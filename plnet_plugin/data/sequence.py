@@ -7,7 +7,7 @@ follow) -> ``prepare(sample)`` -> augmentation (flip mirrors K and every (H, W) 
 jitter goes to ``color_aug``). The readers differ only in how they find frames and
 intrinsics:
 
-* :class:`SequenceDataset` reads the on-disk layout of ``docs/design`` (also written by the
+* :class:`SequenceDataset` reads this on-disk layout (also written by the
   synthetic generator)::
 
       <root>/<split>/<scene>/rgb/000000.png      (or .jpg)
@@ -65,9 +65,9 @@ __all__ = [
 
 #: depth PNGs store millimetres
 DEPTH_PNG_SCALE = 1000.0
-#: default spacing of SyntheticIndoor clips, in rendered frames: the offset the generator
-#: recommends (tests/test_synthetic_dataset.py). At 30 frames/s and 0.3-0.5 m/s, k = 3 gives a
-#: median 4.3 cm / 2.4 deg between t and t+k (scene seeds 0-19, docs/datasets.md).
+#: default spacing of SyntheticIndoor clips, in rendered frames. At 30 frames/s and 0.3-0.5 m/s,
+#: k = 3 gives a median 4.3 cm / 2.4 deg between t and t+k (the trajectories of scene seeds 0-19,
+#: docs/datasets.md). ``plnet train``'s synthetic preset uses k = 5 (TrainConfig.frame_step).
 SYNTHETIC_FRAME_STEP = 3
 #: file extensions of RGB frames, in order of preference
 RGB_EXTENSIONS = (".png", ".jpg", ".jpeg")

@@ -1,4 +1,4 @@
-"""Depth accuracy metrics of the NYU / ScanNet protocols (reference notes section 4).
+"""Depth accuracy metrics of the NYU / ScanNet protocols (PLNet, Sec. 5.2, Tab. 1 and 4).
 
 Per image: pixels are valid where ``min_depth < gt < max_depth`` and the optional mask holds; the
 prediction is multiplied by median(gt) / median(pred) over the valid pixels (per-image median
@@ -155,7 +155,7 @@ def depth_metrics(
     abs_rel = mean |d - d*| / d*, sq_rel = mean (d - d*)^2 / d*, rmse = sqrt(mean (d - d*)^2),
     rmse_log = sqrt(mean (log d - log d*)^2), log10 = mean |log10 d - log10 d*|,
     a_k = fraction with max(d / d*, d* / d) < 1.25^k, over each image's valid pixels, d* the ground
-    truth and d the median-scaled, clamped prediction (reference notes section 4).
+    truth and d the median-scaled, clamped prediction (the metrics of PLNet's Tab. 1).
 
     Args:
         pred: predicted depth (H, W), (B, H, W) or (B, 1, H, W), tensor or numpy array.
@@ -181,7 +181,7 @@ def depth_metrics(
 
 def resize_depth(depth: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """Resize a predicted depth map to the ground truth's resolution by bilinear interpolation of
-    inverse depth (the PLNet protocol, reference notes section 4).
+    inverse depth (as HalleyJiang/PLNet's ``evaluate_nyu_depth.py`` at fa00755 does).
 
     Args:
         depth: float (B, 1, h, w), positive.

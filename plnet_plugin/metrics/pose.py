@@ -1,4 +1,4 @@
-"""Relative-pose errors of the ScanNet pose protocol (reference notes section 4).
+"""Relative-pose errors of the ScanNet pose protocol (PLNet, Sec. 5.5; HalleyJiang/PLNet's ``evaluate_scannet_pose.py`` at fa00755).
 
 For pairs of relative poses T = [R | t] (ground truth and prediction):
 

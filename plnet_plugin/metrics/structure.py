@@ -1,4 +1,4 @@
-"""Flatness and straightness of a predicted point cloud (PLNet, Sec. 4, Eq. 13-14; reference notes section 4).
+"""Flatness and straightness of a predicted point cloud (PLNet, Sec. 4, Eq. 12-13).
 
 Each instance of a label map (a pseudo plane, a line support, or an exact ground-truth plane or
 line) is back-projected with the ground-truth depth and with the median-scaled prediction,

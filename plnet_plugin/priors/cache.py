@@ -1,6 +1,6 @@
 """On-disk cache of the prior label maps, and the ``plnet priors`` command that fills it.
 
-Layout (the design document's dataset layout): an image ``<scene>/rgb/000123.png`` caches to
+Layout (that of :class:`~plnet_plugin.data.sequence.SequenceDataset`): an image ``<scene>/rgb/000123.png`` caches to
 ``<scene>/priors/000123_seg.png`` (superpixels, plane prior) and ``<scene>/priors/000123_line.png``
 (line supports); an image that is not inside an ``rgb/`` folder caches to a ``priors/`` folder
 beside it. Both maps are 16-bit PNGs (labels up to 65535, no 255 cap), written atomically (temp

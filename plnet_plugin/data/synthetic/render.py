@@ -91,7 +91,7 @@ class SyntheticScene:
         seed: scene seed; the same seed gives the same room, trajectory and pixels.
         height, width: output resolution in pixels.
         num_frames: length of the video (frame indices 0..num_frames-1).
-        config: :class:`SceneConfig` ranges; defaults follow issue 3.
+        config: :class:`SceneConfig` ranges (default: ``SceneConfig()``).
         noise_std: standard deviation of additive Gaussian sensor noise on the [0, 1] colour
             (default 0: exact brightness constancy); the noise is seeded by (seed, frame).
         supersample: rays per pixel along each axis, odd (default 1). The colour averages the

@@ -31,7 +31,7 @@ from .trajectory import Trajectory, TrajectoryConfig, sample_trajectory
 
 @dataclass(frozen=True)
 class SceneConfig:
-    """Ranges scenes are sampled from (metres); defaults follow issue 3."""
+    """Ranges scenes are sampled from (metres)."""
 
     room_size: tuple[float, float] = (3.0, 8.0)
     room_height: tuple[float, float] = (2.4, 3.2)
