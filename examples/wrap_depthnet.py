@@ -3,7 +3,7 @@
 ``MyDepthNet`` stands for your network: a ResNet-18 encoder and a Monodepth2-style decoder
 (reflection-padded 3x3 convs + ELU, nearest upsampling, skip connections, a sigmoid disparity
 output per scale). ``pp.wrap_depth_net`` hooks PlanarHead onto the decoder's last feature layer
-of each scale; the network is not edited and its sigmoid outputs are simply no longer used.
+of each scale; the network is not edited and its sigmoid outputs are not used.
 
 The training loop below fits one synthetic frame. Its data term is a stand-in for your
 framework's own loss (an L1 on log depth against the generator's exact depth, so the example needs
