@@ -25,7 +25,7 @@ parser.add_argument("--steps", type=int, default=50)
 args = parser.parse_args()
 
 H, W = 96, 128
-data = SyntheticIndoor(args.data, "train", H, W, frames=3, augment=True, prepare=PriorMaskSampler())
+data = SyntheticIndoor(args.data, "train", height=H, width=W, frames=3, augment=True, prepare=PriorMaskSampler())
 loader = torch.utils.data.DataLoader(data, batch_size=4, shuffle=True, drop_last=True)
 net = nn.Sequential(nn.Conv2d(3, 32, 3, padding=1), nn.ELU(), nn.Conv2d(32, 32, 3, padding=1), nn.ELU())
 depth_net = pp.wrap_depth_net(net, {0: "3"}, in_channels=32)      # PlanarHead on the last ELU's output

@@ -27,6 +27,9 @@ MODULES = [
     "plnet_plugin.adapters.monodepth2.decoder",
     "plnet_plugin.evaluation.figures",
     "plnet_plugin.data.images",
+    "plnet_plugin.data.options",
+    "plnet_plugin.data.registry",
+    "plnet_plugin.objective",
 ]
 
 

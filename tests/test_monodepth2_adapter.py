@@ -190,6 +190,29 @@ def test_named_synthetic_dataset_feeds_the_trainer(tmp_path):
     assert torch.isfinite(losses["loss"]) and {"loss/cos", "loss/pc", "loss/lc"} <= set(losses)
 
 
+def test_named_dataset_follows_the_trainers_frame_ids(tmp_path):
+    """The paper's ``--frame_ids 0 -2 2``: the reader is built with sources at ±2k, not ±k."""
+    from plnet_plugin.data import SyntheticIndoor, write_synthetic_dataset
+    from plnet_plugin.data.sequence import SYNTHETIC_FRAME_STEP
+
+    k = SYNTHETIC_FRAME_STEP
+    frames = 4 * k + 2   # two targets with sources at -2k and +2k
+    for split in ("train", "test"):
+        write_synthetic_dataset(tmp_path, split, scenes=1, frames=frames, height=H, width=W, progress=False)
+    trainer = make_trainer(frame_ids=[0, -2, 2])
+    attachment = md2.attach(trainer, dataset="synthetic", data=tmp_path, method="baseline")
+    assert attachment.train_dataset.dataset.offsets == (-2 * k, 2 * k) and len(attachment.train_dataset) == 2
+    inputs = attachment.train_dataset[0]
+    plain = SyntheticIndoor(tmp_path, "train", height=H, width=W, frame_step=2 * k)[0]   # the same clip, by hand
+    torch.testing.assert_close(inputs[("color", -2, 0)], plain["color"][1])
+    torch.testing.assert_close(inputs[("color", 2, 0)], plain["color"][2])
+    _, losses = trainer.process_batch(next(iter(trainer.train_loader)))
+    assert torch.isfinite(losses["loss"])
+    frame_step = md2.attach(make_trainer(frame_ids=[0, -1, 2]), dataset="synthetic", data=tmp_path, frame_step=2,
+                            method="baseline").train_dataset
+    assert frame_step.dataset.offsets == (-2, 4) and frame_step.frame_step == 2
+
+
 def test_named_folder_dataset_with_plnet_priors_feeds_the_trainer(tmp_path):
     rng = np.random.default_rng(0)
     for i in range(6):   # a textured two-wall picture drifting right by one pixel per frame

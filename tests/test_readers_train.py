@@ -113,6 +113,26 @@ def test_index_keeps_targets_whose_sources_exist(layout_root: Path):
     assert [_frame_of(c) for c in five[0]["color"]] == [2, 0, 1, 3, 4]
 
 
+def test_clip_options_explicit_offsets_and_the_options_object(layout_root: Path):
+    from plnet_plugin.data.options import ClipOptions
+
+    ds = SequenceDataset(layout_root, "train", offsets=(-2, 1), scenes=["scene_a"])
+    # scene_a frames 0..7: t-2 and t+1 exist for t = 2..6
+    assert ds.offsets == (-2, 1) and ds.frames == 3 and [ds.target(i)[1] for i in range(len(ds))] == [2, 3, 4, 5, 6]
+    assert [_frame_of(c) for c in ds[0]["color"]] == [2, 0, 3]
+    options = ClipOptions(height=12, width=16, frames=5, frame_step=1, seed=4)
+    by_object = SequenceDataset(layout_root, scenes=["scene_a"], options=options, augment=True)
+    by_fields = SequenceDataset(layout_root, scenes=["scene_a"], height=12, width=16, frames=5, frame_step=1, seed=4,
+                                augment=True)
+    assert by_object.offsets == by_fields.offsets == (-2, -1, 1, 2)
+    assert torch.equal(by_object[1]["color_aug"], by_fields[1]["color_aug"])
+    assert SyntheticIndoor(layout_root).offsets == (-3, 3) and NYUDepthV2Train.default_size == (288, 384)
+    with pytest.raises(ValueError, match="distinct and non-zero"):
+        ClipOptions(offsets=(0, 2))
+    with pytest.raises(TypeError, match="unknown reader option"):
+        SequenceDataset(layout_root, heigth=12)
+
+
 def test_sample_fields_follow_the_contract(layout_root: Path):
     ds = SyntheticIndoor(layout_root, frames=3, frame_step=1)
     s = ds[0]

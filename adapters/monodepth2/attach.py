@@ -206,12 +206,13 @@ def attach(
                 from plnet_plugin.priors.sampler import PriorMaskSampler
 
                 prepare = PriorMaskSampler(num_plane_sets=num_plane_sets, num_line_sets=num_line_sets)
-            train, val = build_datasets(dataset, data, opt, prepare, frame_step, splits, seed)
+            train, val, step = build_datasets(dataset, data, opt, prepare, frame_step, splits, seed)
         elif isinstance(dataset, Sequence) and len(dataset) == 2:
             train, val = dataset
+            step = dataset_frame_step(train, frame_step)
         else:
             raise ValueError(f"dataset must be a name, a (train, val) pair of datasets or None, got {type(dataset).__name__}")
-        train_inputs, val_inputs = _replace_loaders(trainer, train, val, dataset_frame_step(train, frame_step), seed)
+        train_inputs, val_inputs = _replace_loaders(trainer, train, val, step, seed)
     decoder = generator = None
     if method == "plnet":
         decoder, generator = _attach_plnet(trainer, priors, modulation, bounded, feature_modules, in_channels, seed)

@@ -8,14 +8,11 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset
 
+from plnet_plugin.data.registry import TRAINING_READERS
 from plnet_plugin.geometry import pixel_rays, scale_intrinsics
 
-#: ``dataset=`` names -> (class in :mod:`plnet_plugin.data`, default train split, default val split)
-DATASETS: dict[str, tuple[str, str | None, str | None]] = {
-    "synthetic": ("SyntheticIndoor", "train", "test"),
-    "nyu": ("NYUDepthV2Train", None, None),
-    "folder": ("FolderVideo", None, None),
-}
+#: ``dataset=`` names -> readers and their default (train, val) splits
+DATASETS = TRAINING_READERS
 
 #: ``inputs`` keys of the label maps (B, H, W) int64 at scale 0
 LABEL_KEYS = ("plane_labels", "line_labels")
@@ -114,18 +111,27 @@ def dataset_frame_step(dataset: Dataset, frame_step: int | None) -> int:
     return min(abs(int(o)) for o in offsets) if offsets else 1
 
 
-def build_datasets(name: str, data, opt, prepare, frame_step: int | None, splits, seed: int) -> tuple[Dataset, Dataset]:
-    """The (train, val) readers of a ``dataset=`` name of :data:`DATASETS` for the trainer's ``opt``."""
-    from plnet_plugin import data as pp_data
+def build_datasets(
+    name: str, data, opt, prepare, frame_step: int | None, splits, seed: int
+) -> tuple[Dataset, Dataset, int]:
+    """The (train, val) readers of a ``dataset=`` name of :data:`DATASETS` for the trainer's ``opt``,
+    and their frame step k.
+
+    The readers are built with exactly the source offsets ``f * k`` of ``opt.frame_ids`` (k:
+    ``frame_step``, else the reader's default), so any frame ids work, e.g. the paper's
+    ``0 -2 2`` (sources at ±2k).
+    """
+    from plnet_plugin.data.options import ClipOptions
 
     if name not in DATASETS:
         raise ValueError(f"dataset must be one of {sorted(DATASETS)}, a (train, val) pair of datasets or None, got {name!r}")
     if data is None:
         raise ValueError(f"dataset={name!r} needs data=, the dataset folder")
-    class_name, train_split, val_split = DATASETS[name]
-    train_split, val_split = splits if splits is not None else (train_split, val_split)
-    common = dict(height=opt.height, width=opt.width, frames=len(opt.frame_ids), prepare=prepare, seed=seed)
-    if frame_step is not None:
-        common["frame_step"] = frame_step
-    cls = getattr(pp_data, class_name)
-    return cls(data, train_split, augment=True, **common), cls(data, val_split, augment=False, **common)
+    train_split, val_split = splits if splits is not None else DATASETS[name].splits
+    if not all(isinstance(f, int) for f in opt.frame_ids):
+        raise ValueError(f"frame_ids must be integers starting with 0 (no stereo 's'), got {list(opt.frame_ids)}")
+    cls = DATASETS[name].reader()
+    step = cls.default_frame_step if frame_step is None else int(frame_step)
+    options = ClipOptions(height=opt.height, width=opt.width, offsets=tuple(f * step for f in opt.frame_ids[1:]),
+                          prepare=prepare, seed=seed)
+    return cls(data, train_split, options=options, augment=True), cls(data, val_split, options=options), step

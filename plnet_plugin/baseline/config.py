@@ -23,8 +23,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from plnet_plugin.data.registry import TRAINING_READERS
+
 METHODS = ("baseline", "plnet")
-DATASETS = ("synthetic", "nyu", "folder")
+#: training dataset names (:data:`plnet_plugin.data.registry.TRAINING_READERS`)
+DATASETS = tuple(TRAINING_READERS)
 HEADS = ("disparity", "planar")
 SMOOTHNESS = ("none", "disparity", "planar")
 PHOTOMETRIC = ("sum", "min")

@@ -24,25 +24,24 @@ def default_data_root(config: TrainConfig) -> Path:
 
 
 def build_dataset(config: TrainConfig, prepare: Callable[[dict], None] | None) -> Dataset:
-    """The training dataset of ``config.dataset`` (readers of :mod:`plnet_plugin.data`).
+    """The training dataset of ``config.dataset``: its reader of
+    :data:`~plnet_plugin.data.registry.TRAINING_READERS` on its train split.
 
     For ``synthetic`` without ``config.data`` the embedded synthetic set is generated on first use
-    into :func:`default_data_root`.
+    into :func:`default_data_root`. ``frame_step`` left ``None`` is the reader's default.
     """
-    from plnet_plugin import data
+    from plnet_plugin.data.options import ClipOptions
+    from plnet_plugin.data.registry import training_reader
 
-    kwargs = {
-        "height": config.height, "width": config.width, "frames": config.frames, "augment": config.augment,
-        "prepare": prepare, "seed": config.seed,
-    }
-    if config.frame_step is not None:
-        kwargs["frame_step"] = config.frame_step
-    if config.dataset == "synthetic":
-        root = Path(config.data) if config.data else default_data_root(config)
-        if config.data is None:
-            on_main_first(lambda: data.write_synthetic_dataset(root, "train"))  # cheap when the scenes exist
-        return data.SyntheticIndoor(root, "train", **kwargs)
-    if config.data is None:
-        raise ValueError(f"--data is required for dataset {config.dataset!r}")
-    reader = {"nyu": data.NYUDepthV2Train, "folder": data.FolderVideo}[config.dataset]
-    return reader(config.data, **kwargs)
+    entry = training_reader(config.dataset)
+    options = ClipOptions(height=config.height, width=config.width, frames=config.frames, frame_step=config.frame_step,
+                          augment=config.augment, prepare=prepare, seed=config.seed)
+    root = config.data
+    if root is None:
+        if config.dataset != "synthetic":
+            raise ValueError(f"--data is required for dataset {config.dataset!r}")
+        from plnet_plugin.data import write_synthetic_dataset
+
+        root = default_data_root(config)
+        on_main_first(lambda: write_synthetic_dataset(root, "train"))  # cheap when the scenes exist
+    return entry.reader()(root, entry.splits[0], options=options)

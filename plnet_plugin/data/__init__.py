@@ -14,6 +14,7 @@ _EXPORTS: dict[str, str] = {
     "SequenceDataset": "plnet_plugin.data.sequence",
     "collate_samples": "plnet_plugin.data.sequence",
     "AugmentConfig": "plnet_plugin.data.augment",
+    "ClipOptions": "plnet_plugin.data.options",
     "SyntheticIndoor": "plnet_plugin.data.sequence",
     "NYUDepthV2Train": "plnet_plugin.data.nyu_train",
     "FolderVideo": "plnet_plugin.data.folder",

@@ -9,12 +9,12 @@ the ``intrinsics`` argument, else ``intrinsics.txt`` in the sequence folder, els
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from plnet_plugin.data.augment import AugmentConfig
+from plnet_plugin.data.options import ClipOptions
 from plnet_plugin.data.sequence import (
     RGB_EXTENSIONS,
     FrameSequenceDataset,
@@ -36,16 +36,12 @@ class FolderVideo(FrameSequenceDataset):
     Args:
         root: folder of frames, or folder of sequence folders.
         split: sub-folder of ``root`` to read; ``None``: ``root`` itself.
-        height, width: output size (``None``: the frames' size).
-        frames: clip length (1, 3 or 5).
-        frame_step: sources at ``±frame_step`` positions (and ``±2 frame_step`` for 5 frames).
-        augment: ``False``, ``True`` (flip + colour jitter, PLNet) or an :class:`AugmentConfig`.
-        prepare: callable on the sample after loading/resizing, before augmentation.
-        seed: augmentation seed.
         scenes: names of the sequence sub-folders to use (all when ``None``); the sequence of a
             flat folder is named ``"."``.
         intrinsics: intrinsics file for all sequences (default: ``intrinsics.txt`` found next
             to the frames or in ``root``).
+        options, fields: the :class:`~plnet_plugin.data.options.ClipOptions`; frame numbers are
+            positions in the sorted folder (``frame_step`` 1 by default).
 
     Example:
         >>> ds = FolderVideo("my_video/", height=192, width=256, frame_step=5)   # doctest: +SKIP
@@ -55,15 +51,10 @@ class FolderVideo(FrameSequenceDataset):
         self,
         root: str | Path,
         split: str | None = None,
-        height: int | None = None,
-        width: int | None = None,
-        frames: int = 3,
-        frame_step: int = 1,
-        augment: bool | AugmentConfig = False,
-        prepare: Callable[[dict], None] | None = None,
-        seed: int = 0,
         scenes: Sequence[str] | None = None,
         intrinsics: str | Path | None = None,
+        options: ClipOptions | None = None,
+        **fields,
     ) -> None:
         self.root = Path(root)
         base = self.root if split is None else self.root / split
@@ -76,16 +67,7 @@ class FolderVideo(FrameSequenceDataset):
         if not folders:
             raise ValueError(f"no {'/'.join(RGB_EXTENSIONS)} frames in {base} or its sub-folders")
         names = select_scenes(list(folders), scenes, base)
-        super().__init__(
-            [self._scene(folders[n], n, base, intrinsics) for n in names],
-            height=height,
-            width=width,
-            frames=frames,
-            frame_step=frame_step,
-            augment=augment,
-            prepare=prepare,
-            seed=seed,
-        )
+        super().__init__([self._scene(folders[n], n, base, intrinsics) for n in names], options, **fields)
 
     @staticmethod
     def _scene(folder: Path, name: str, base: Path, intrinsics: str | Path | None) -> SceneFrames:

@@ -19,12 +19,12 @@ the listed targets are used; without one every frame whose sources exist is a ta
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from plnet_plugin.data.augment import AugmentConfig
+from plnet_plugin.data.options import ClipOptions
 from plnet_plugin.data.sequence import FrameSequenceDataset, SceneFrames, frame_number, select_scenes
 
 __all__ = ["NYU_BORDER", "NYU_INTRINSICS", "NYU_SIZE", "NYUDepthV2Train", "read_split_file"]
@@ -82,15 +82,11 @@ class NYUDepthV2Train(FrameSequenceDataset):
     Args:
         root: folder of scene folders (or of ``split`` sub-folders of them).
         split: sub-folder of ``root`` holding the scenes; ``None``: ``root`` itself.
-        height, width: training size, default 288x384 (paper).
-        frames: 3 (0, ±10) or 5 (0, ±10, ±20).
-        frame_step: spacing in raw frame numbers (10).
-        augment: ``False``, ``True`` (flip + colour jitter, PLNet) or an :class:`AugmentConfig`.
-        prepare: callable on the sample after crop/resize, before augmentation.
-        seed: augmentation seed.
         scenes: scene names to use (all when ``None``).
         split_file: text file of ``scene frame`` target lines; listed targets whose frames or
             sources are missing are dropped with a warning.
+        options, fields: the :class:`~plnet_plugin.data.options.ClipOptions`; NYU's defaults:
+            288x384 (paper), 3 frames (0, ±10; 5 frames: 0, ±10, ±20), ``frame_step`` 10 raw frames.
 
     Example:
         >>> ds = NYUDepthV2Train("nyu_train", split_file="splits/train.txt")   # doctest: +SKIP
@@ -100,19 +96,17 @@ class NYUDepthV2Train(FrameSequenceDataset):
                 [  0.0000,   0.0000,   1.0000]])
     """
 
+    default_frame_step = 10
+    default_size = (288, 384)
+
     def __init__(
         self,
         root: str | Path,
         split: str | None = None,
-        height: int = 288,
-        width: int = 384,
-        frames: int = 3,
-        frame_step: int = 10,
-        augment: bool | AugmentConfig = False,
-        prepare: Callable[[dict], None] | None = None,
-        seed: int = 0,
         scenes: Sequence[str] | None = None,
         split_file: str | Path | None = None,
+        options: ClipOptions | None = None,
+        **fields,
     ) -> None:
         self.root = Path(root)
         base = self.root if split is None else self.root / split
@@ -132,14 +126,9 @@ class NYUDepthV2Train(FrameSequenceDataset):
         names = select_scenes(names, scenes, base)
         super().__init__(
             [_scene_frames(base / n, n, None if targets is None else targets[n]) for n in names],
-            height=height,
-            width=width,
-            frames=frames,
-            frame_step=frame_step,
-            augment=augment,
-            prepare=prepare,
-            seed=seed,
+            options,
             border=NYU_BORDER,
+            **fields,
         )
         if targets is not None:
             listed = sum(len(targets[n]) for n in names)

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,9 +50,11 @@ from torch.utils.data import Dataset, default_collate
 
 from plnet_plugin.data.augment import AugmentConfig, SampleAugmentation, augmentation_generator
 from plnet_plugin.data.images import read_png16, read_rgb
+from plnet_plugin.data.options import ClipOptions, frame_offsets
 from plnet_plugin.geometry import scale_intrinsics
 
 __all__ = [
+    "ClipOptions",
     "FrameSequenceDataset",
     "SceneFrames",
     "SequenceDataset",
@@ -115,28 +117,6 @@ class SceneFrames:
             raise ValueError(f"scene {self.name!r}: poses must be ({n}, 4, 4), got {self.poses.shape}")
         if self.intrinsics.shape != (3, 3):
             raise ValueError(f"scene {self.name!r}: intrinsics must be (3, 3), got {self.intrinsics.shape}")
-
-
-def frame_offsets(frames: int, frame_step: int) -> tuple[int, ...]:
-    """Source-frame offsets for a clip of ``frames`` frames centred on the target.
-
-    Args:
-        frames: clip length, odd and >= 1 (1 = the target alone, 3, 5, ...).
-        frame_step: spacing between consecutive clip frames, in frame numbers (>= 1).
-
-    Returns:
-        the offsets in the sample order: ``(-k, k)`` for 3 frames, ``(-2k, -k, k, 2k)`` for 5.
-
-    Example:
-        >>> frame_offsets(5, 10)
-        (-20, -10, 10, 20)
-    """
-    if frames < 1 or frames % 2 == 0:
-        raise ValueError(f"frames must be an odd number >= 1, got {frames}")
-    if frame_step < 1:
-        raise ValueError(f"frame_step must be >= 1, got {frame_step}")
-    half = frames // 2
-    return tuple(o * frame_step for o in range(-half, half + 1) if o != 0)
 
 
 def read_intrinsics(path: str | Path) -> tuple[np.ndarray, tuple[int, int] | None]:
@@ -247,14 +227,13 @@ class FrameSequenceDataset(Dataset):
 
     Args:
         scenes: the scenes, as found by a reader.
-        height, width: output size; ``None`` keeps the (cropped) stored size.
-        frames: clip length (1, 3 or 5; any odd number).
-        frame_step: spacing of the clip's frames in frame numbers.
-        augment: ``False``, ``True`` (PLNet's flip + colour jitter), or an :class:`AugmentConfig`.
-        prepare: ``prepare(sample)`` called after loading and resizing, before augmentation; it
-            may add (H, W) integer maps (they are flipped with the images).
-        seed: base seed of the augmentation (with the epoch and the index, see :meth:`set_epoch`).
+        options: the :class:`~plnet_plugin.data.options.ClipOptions` (output size, clip,
+            augmentation, ``prepare``, seed); keyword ``fields`` replace single ones of it.
         border: pixels cropped from each side of the stored frames before resizing.
+
+    A reader sets its own defaults with the class attributes ``default_frame_step`` (the k of a
+    ``frame_step`` left ``None``) and ``default_size`` (the output size of a ``height``/``width``
+    left ``None``; ``None``: the stored size).
 
     The sample dict holds ``color``, ``color_aug``, ``K``, ``offsets``, ``image_path``,
     ``index``, ``flipped`` and ``crop_box`` (int64 (4,): top, left, height, width of the
@@ -266,41 +245,31 @@ class FrameSequenceDataset(Dataset):
     float32 at the output resolution (batch those with :func:`collate_samples`).
     """
 
+    default_frame_step: int = 1
+    default_size: tuple[int, int] | None = None
+
     def __init__(
-        self,
-        scenes: Sequence[SceneFrames],
-        height: int | None = None,
-        width: int | None = None,
-        frames: int = 3,
-        frame_step: int = 1,
-        augment: bool | AugmentConfig = False,
-        prepare: Callable[[dict], None] | None = None,
-        seed: int = 0,
-        border: int = 0,
+        self, scenes: Sequence[SceneFrames], options: ClipOptions | None = None, border: int = 0, **fields
     ) -> None:
-        if (height is None) != (width is None):
-            raise ValueError(f"height and width must be given together, got height={height}, width={width}")
-        if height is not None and (height < 1 or width < 1):
-            raise ValueError(f"height and width must be positive, got {height}x{width}")
+        options = ClipOptions.of(options, **fields)
         if border < 0:
             raise ValueError(f"border must be >= 0, got {border}")
-        if prepare is not None and not callable(prepare):
-            raise ValueError(f"prepare must be callable or None, got {type(prepare).__name__}")
+        self.options = options
         self.scenes = list(scenes)
-        self.size = None if height is None else (int(height), int(width))
-        self.frames = frames
-        self.frame_step = frame_step
-        self.offsets = frame_offsets(frames, frame_step)
-        self.prepare = prepare
-        self.seed = int(seed)
+        size = self.default_size if options.height is None else (int(options.height), int(options.width))
+        self.size = None if size is None else tuple(size)
+        self.frames = options.num_frames
+        self.frame_step = self.default_frame_step if options.frame_step is None else int(options.frame_step)
+        self.offsets = options.source_offsets(self.default_frame_step)
+        self.prepare = options.prepare
+        self.seed = int(options.seed)
         self.border = int(border)
         self.epoch = 0
+        augment = options.augment
         if isinstance(augment, AugmentConfig):
             self.augmentation: SampleAugmentation | None = SampleAugmentation(augment)
-        elif isinstance(augment, bool):
-            self.augmentation = SampleAugmentation() if augment else None
         else:
-            raise ValueError(f"augment must be a bool or an AugmentConfig, got {type(augment).__name__}")
+            self.augmentation = SampleAugmentation() if augment else None
         self.has_depth = any(s.depth is not None for s in self.scenes)
         self.has_planes = any(s.planes is not None for s in self.scenes)
         self.has_lines = any(s.lines is not None for s in self.scenes)
@@ -489,13 +458,10 @@ class SequenceDataset(FrameSequenceDataset):
     Args:
         root: dataset folder.
         split: sub-folder of ``root`` holding the scenes (``"train"``, ``"test"``).
-        height, width: output size (``None``: the stored size).
-        frames: clip length (1, 3 or 5).
-        frame_step: source frames are at ``±frame_step`` (and ``±2 frame_step`` for 5 frames).
-        augment: ``False``, ``True`` (flip + colour jitter, PLNet) or an :class:`AugmentConfig`.
-        prepare: callable on the sample after loading/resizing, before augmentation.
-        seed: augmentation seed.
         scenes: names of the scenes to use (all when ``None``).
+        options, fields: the :class:`~plnet_plugin.data.options.ClipOptions` (``height``,
+            ``width``, ``frames``, ``frame_step``, ``offsets``, ``augment``, ``prepare``,
+            ``seed``); default: the stored size, 3 frames at ``±1``.
 
     Example:
         >>> ds = SequenceDataset("data/synthetic", "test", frames=1)   # doctest: +SKIP
@@ -507,14 +473,9 @@ class SequenceDataset(FrameSequenceDataset):
         self,
         root: str | Path,
         split: str = "train",
-        height: int | None = None,
-        width: int | None = None,
-        frames: int = 3,
-        frame_step: int = 1,
-        augment: bool | AugmentConfig = False,
-        prepare: Callable[[dict], None] | None = None,
-        seed: int = 0,
         scenes: Sequence[str] | None = None,
+        options: ClipOptions | None = None,
+        **fields,
     ) -> None:
         self.root = Path(root)
         self.split = split
@@ -526,16 +487,7 @@ class SequenceDataset(FrameSequenceDataset):
         if not names:
             raise ValueError(f"no scene folders with an rgb/ sub-folder in {split_dir}")
         names = select_scenes(names, scenes, split_dir)
-        super().__init__(
-            [find_layout_scene(split_dir / n, n) for n in names],
-            height=height,
-            width=width,
-            frames=frames,
-            frame_step=frame_step,
-            augment=augment,
-            prepare=prepare,
-            seed=seed,
-        )
+        super().__init__([find_layout_scene(split_dir / n, n) for n in names], options, **fields)
 
 
 class SyntheticIndoor(SequenceDataset):
@@ -546,29 +498,4 @@ class SyntheticIndoor(SequenceDataset):
     generator's trajectories (see ``docs/datasets.md``).
     """
 
-    def __init__(
-        self,
-        root: str | Path,
-        split: str = "train",
-        height: int | None = None,
-        width: int | None = None,
-        frames: int = 3,
-        frame_step: int | None = None,
-        augment: bool | AugmentConfig = False,
-        prepare: Callable[[dict], None] | None = None,
-        seed: int = 0,
-        scenes: Sequence[str] | None = None,
-    ) -> None:
-        super().__init__(
-            root,
-            split=split,
-            height=height,
-            width=width,
-            frames=frames,
-            frame_step=SYNTHETIC_FRAME_STEP if frame_step is None else frame_step,
-            augment=augment,
-            prepare=prepare,
-            seed=seed,
-            scenes=scenes,
-        )
-
+    default_frame_step = SYNTHETIC_FRAME_STEP

@@ -17,13 +17,14 @@ from pathlib import Path
 import torch
 
 from plnet_plugin.evaluation.protocol import PROTOCOLS
+from plnet_plugin.data.registry import EVAL_READERS, eval_reader
 from plnet_plugin.metrics import DEPTH_METRIC_NAMES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", required=True, help="checkpoint written by plnet train (RUN/checkpoints/last.pt)")
     parser.add_argument("--data", required=True, help="test data: nyu2_test folder, labeled .mat, ScanNet folder, synthetic root")
-    parser.add_argument("--dataset", default="auto", choices=["auto", "nyu", "nyu-mat", "scannet", "scannet-pose", "synthetic"],
+    parser.add_argument("--dataset", default="auto", choices=["auto", *EVAL_READERS],
                         help="test set layout (default: guessed from --data); scannet-pose scores the pose network")
     parser.add_argument("--protocol", default=None, choices=["plnet", "p2net"], help="NYU protocol (default plnet)")
     parser.add_argument("--splits", default=None, help="official splits.mat for --dataset nyu-mat")
@@ -38,12 +39,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _main_pose(args: argparse.Namespace) -> int:
-    from plnet_plugin.data.scannet import ScanNetPoseTest
     from plnet_plugin.evaluation.pose import evaluate_pose, load_pose_net
     from plnet_plugin.evaluation.writing import write_pose_evaluation
 
     net, (height, width) = load_pose_net(args.checkpoint, args.device)
-    results = evaluate_pose(net, ScanNetPoseTest(args.data), height, width, args.device, args.max_images,
+    results = evaluate_pose(net, eval_reader("scannet-pose").reader()(args.data), height, width, args.device, args.max_images,
                             not args.no_progress)
     written = write_pose_evaluation(results, args.out, {"checkpoint": str(args.checkpoint), "data": str(args.data),
                                                         "protocol": "scannet-pose"})

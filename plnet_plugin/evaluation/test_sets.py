@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from plnet_plugin.data.registry import eval_reader
+
 
 def build_test_dataset(kind: str, data: str | Path, protocol: str | None = None, splits: str | Path | None = None):
     """The test set of a CLI ``--dataset`` choice and its default evaluation protocol.
@@ -33,20 +35,14 @@ def build_test_dataset(kind: str, data: str | Path, protocol: str | None = None,
             raise ValueError(f"--data {data}: cannot tell the dataset layout; pass --dataset")
     reader_protocol = protocol or "plnet"
     eval_protocol = "nyu" if reader_protocol == "plnet" else "nyu-p2net"
+    if kind == "scannet-pose":
+        raise ValueError("scannet-pose scores the pose network: use plnet_plugin.evaluation.pose")
+    entry = eval_reader(kind)
+    reader = entry.reader()
     if kind == "nyu":
-        from plnet_plugin.data.nyu_test import NYUDepthV2Test
-
-        return NYUDepthV2Test(data, protocol=reader_protocol), eval_protocol
+        return reader(data, protocol=reader_protocol), eval_protocol
     if kind == "nyu-mat":
-        from plnet_plugin.data.nyu_test import NYUDepthV2Mat
-
-        return NYUDepthV2Mat(data, splits or data.with_name("splits.mat"), protocol=reader_protocol), eval_protocol
+        return reader(data, splits or data.with_name("splits.mat"), protocol=reader_protocol), eval_protocol
     if kind == "scannet":
-        from plnet_plugin.data.scannet import ScanNetDepthTest
-
-        return ScanNetDepthTest(data), "scannet"
-    if kind == "synthetic":
-        from plnet_plugin.data.sequence import SequenceDataset
-
-        return SequenceDataset(data, "test", frames=1), "synthetic"
-    raise ValueError(f"dataset must be auto, nyu, nyu-mat, scannet or synthetic, got {kind!r}")
+        return reader(data), "scannet"
+    return reader(data, entry.splits[0], frames=1), "synthetic"
