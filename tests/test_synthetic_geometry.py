@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 import pytest
 import torch
 
@@ -272,3 +274,26 @@ def test_empty_room_renders_only_room_faces():
     assert len(s.layout.box_center) == 0 and ((f["planes"] >= 1) & (f["planes"] <= 6)).all()
     # the room's junctions are the only lines, and there are some in view
     assert 0 < len(f["lines"]) <= 12
+
+
+def test_camera_presets_keep_the_room_and_trade_rotation_for_translation():
+    """'walk' moves the same room's camera at walking pace with a steady heading: between frames
+    t and t + 5 it translates more than twice as far and turns less than half as much as
+    'handheld', whose inward-turning loop makes rotation dominate the flow."""
+    from plnet_plugin.baseline.view_synthesis import relative_motion
+    from plnet_plugin.data.synthetic import CAMERA_MOTIONS, scene_config
+
+    def motion(camera, seed):
+        scene = SyntheticScene(seed, 24, 32, num_frames=300, config=scene_config(camera))
+        T = relative_motion(torch.stack([scene.poses[:-5], scene.poses[5:]], 1).float())[:, 0]
+        angle = torch.rad2deg(torch.arccos(((T[:, :3, :3].diagonal(dim1=1, dim2=2).sum(1) - 1) / 2).clamp(-1, 1)))
+        return scene.layout, T[:, :3, 3].norm(dim=1).median(), angle.median()
+
+    assert set(CAMERA_MOTIONS) == {"handheld", "walk"}
+    for seed in (0, 1, 2):
+        room_h, t_h, r_h = motion("handheld", seed)
+        room_w, t_w, r_w = motion("walk", seed)
+        assert np.array_equal(room_h.box_center, room_w.box_center) and np.array_equal(room_h.room, room_w.room)
+        assert t_w > 2 * t_h and r_w < r_h / 2, (seed, t_h, t_w, r_h, r_w)
+    with pytest.raises(ValueError, match="camera must be one of"):
+        scene_config("drone")

@@ -231,3 +231,33 @@ def test_ground_truth_pose_replaces_the_pose_net_and_warps_the_target_back(tmp_p
         assert (moved < 0.6 * still).all(), (moved, still)
     with pytest.raises(ValueError, match="pose='gt'"):
         TrainConfig(dataset="nyu", pose="gt").resolve()
+
+
+def test_ground_truth_depth_drives_the_warp_and_only_the_pose_net_learns(tmp_path):
+    """depth='gt': the warp uses the rendered depth (not the depth net's), and the logged pose errors
+    are those of the pose net's motion against the rendered cameras."""
+    from plnet_plugin.baseline.trainer import pose_scalars
+    from plnet_plugin.baseline.view_synthesis import relative_motion
+    from plnet_plugin.data.synthetic.writer import write_synthetic_dataset
+
+    write_synthetic_dataset(tmp_path / "synth", "train", scenes=1, frames=12, height=64, width=96, progress=False,
+                            camera="walk")
+    cfg = tiny_config(tmp_path, tmp_path / "synth", width=96, frame_step=3, batch_size=2, depth="gt")
+    trainer = Trainer(cfg)
+    batch = trainer.to_device(next(iter(trainer.make_loader(0, 0))))
+    _, _, outputs = trainer.compute_losses(batch)
+    assert torch.equal(outputs[0]["depth"], batch["depth_gt"])
+    assert not torch.equal(outputs[0]["head"]["depth"], batch["depth_gt"])
+    scalars = trainer.train_step(next(iter(trainer.make_loader(0, 1))))
+    assert {"pose/rot_err_deg", "pose/t_err_deg", "pose/t_scale"} <= set(scalars)
+    true = relative_motion(batch["pose_gt"])
+    exact = pose_scalars(batch["pose_gt"], true)
+    assert exact["pose/rot_err_deg"] < 0.05 and exact["pose/t_err_deg"] < 0.05
+    assert exact["pose/t_scale"] == pytest.approx(1.0, abs=1e-5)
+    doubled = true.clone()
+    doubled[..., :3, 3] *= 2
+    assert pose_scalars(batch["pose_gt"], doubled)["pose/t_scale"] == pytest.approx(2.0, abs=1e-4)
+    with pytest.raises(ValueError, match="depth='gt'"):
+        TrainConfig(dataset="nyu", depth="gt").resolve()
+    with pytest.raises(ValueError, match="nothing to learn"):
+        TrainConfig(depth="gt", pose="gt").resolve()

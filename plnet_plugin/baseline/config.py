@@ -32,6 +32,7 @@ HEADS = ("disparity", "planar")
 SMOOTHNESS = ("none", "disparity", "planar")
 PHOTOMETRIC = ("sum", "min")
 POSE_SOURCES = ("net", "gt")
+DEPTH_SOURCES = ("net", "gt")
 
 #: what ``--method`` sets for the fields left ``None``
 METHOD_PRESETS: dict[str, dict[str, Any]] = {
@@ -84,6 +85,12 @@ class TrainConfig:
     pose: str = _opt("net", "camera motion for view synthesis: the pose network, or the data's ground-truth "
                             "poses (synthetic data; a control that isolates the depth terms, metric depth)",
                      POSE_SOURCES)
+    normalise_depth: bool = _opt(True, "warp with each target depth divided by its mean, so the pose network's "
+                                       "translation is in units of the mean depth and neither network's initial "
+                                       "scale has to catch up with the other's (pose network only)")
+    pose_translation_scale: float = _opt(0.1, "pose decoder: translation per unit of raw output (Monodepth2: 0.01)")
+    depth: str = _opt("net", "depth for view synthesis: the depth network, or the data's ground-truth depth "
+                             "(synthetic data; a control in which only the pose network learns)", DEPTH_SOURCES)
     # losses
     photometric: str | None = _opt(None, "sum over frames (PLNet) or per-pixel min + auto-mask (Monodepth2)", PHOTOMETRIC)
     alpha: float = _opt(0.85, "SSIM weight in the photometric error")
@@ -166,6 +173,13 @@ class TrainConfig:
         if self.pose == "gt" and self.dataset != "synthetic":
             raise ValueError(f"pose='gt' needs ground-truth camera poses, which only dataset='synthetic' has "
                              f"(got dataset={self.dataset!r})")
+        if self.depth == "gt" and self.dataset != "synthetic":
+            raise ValueError(f"depth='gt' needs ground-truth depth of every training frame, which only "
+                             f"dataset='synthetic' has (got dataset={self.dataset!r})")
+        if self.depth == "gt" and self.pose == "gt":
+            raise ValueError("depth='gt' with pose='gt' leaves nothing to learn from the photometric loss")
+        if not self.pose_translation_scale > 0:
+            raise ValueError(f"pose_translation_scale must be > 0, got {self.pose_translation_scale}")
         if self.prior_warmup < 0:
             raise ValueError(f"prior_warmup must be >= 0, got {self.prior_warmup}")
         if self.num_workers < 0:

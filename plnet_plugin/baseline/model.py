@@ -152,5 +152,5 @@ def build_depth_model(config, pm, pretrained: bool = True) -> DepthModel:
 def build_sfm_model(config, pm) -> SfMModel:
     """Depth model (see :func:`build_depth_model`) and pose net for a resolved ``TrainConfig``
     (no pose net when ``config.pose == "gt"``)."""
-    pose = PoseNet(config.num_layers, config.pretrained) if config.pose == "net" else None
+    pose = PoseNet(config.num_layers, config.pretrained, config.pose_translation_scale) if config.pose == "net" else None
     return SfMModel(build_depth_model(config, pm), pose)

@@ -2,7 +2,9 @@
 
 A separate ResNet encoder sees the two frames concatenated along channels (6 channels) in
 temporal order (earlier, later); a small decoder (1x1 squeeze, two 3x3 convs + ReLU, 1x1 to 6
-channels, spatial mean, x0.01) predicts the motion from the earlier to the later frame.
+channels, spatial mean) predicts the motion from the earlier to the later frame. The rotation is
+0.01 x the raw output (radians), as in Monodepth2; the translation is ``translation_scale`` x the
+raw output, in the length unit of the depth it is warped with.
 """
 
 from __future__ import annotations
@@ -20,10 +22,18 @@ from plnet_plugin.baseline.view_synthesis import (
 
 
 class PoseDecoder(nn.Module):
-    """(B, C, h, w) encoder bottleneck -> axis-angle (B, 3) and translation (B, 3)."""
+    """(B, C, h, w) encoder bottleneck -> axis-angle (B, 3) and translation (B, 3).
 
-    def __init__(self, in_channels: int):
+    Args:
+        in_channels: channels of the bottleneck.
+        translation_scale: translation per unit of raw output (Monodepth2: 0.01).
+    """
+
+    def __init__(self, in_channels: int, translation_scale: float = 0.01):
         super().__init__()
+        if not translation_scale > 0:
+            raise ValueError(f"translation_scale must be > 0, got {translation_scale!r}")
+        self.translation_scale = float(translation_scale)
         self.net = nn.Sequential(
             nn.Conv2d(in_channels, 256, 1),
             nn.ReLU(inplace=True),
@@ -35,8 +45,8 @@ class PoseDecoder(nn.Module):
         )
 
     def forward(self, bottleneck: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        out = 0.01 * self.net(bottleneck).mean(dim=(2, 3))
-        return out[:, :3], out[:, 3:]
+        out = self.net(bottleneck).mean(dim=(2, 3))
+        return 0.01 * out[:, :3], self.translation_scale * out[:, 3:]
 
 
 class PoseNet(nn.Module):
@@ -45,6 +55,7 @@ class PoseNet(nn.Module):
     Args:
         num_layers: ResNet depth of the pose encoder (18 default).
         pretrained: local ImageNet state dict path or None (never downloaded).
+        translation_scale: translation per unit of the decoder's raw output (0.01, Monodepth2's).
 
     Shapes:
         ``forward(earlier, later)`` with two (B,3,H,W) float images in [0,1] returns the 4x4
@@ -57,10 +68,10 @@ class PoseNet(nn.Module):
         (2, 4, 4)
     """
 
-    def __init__(self, num_layers: int = 18, pretrained: str | Path | None = None):
+    def __init__(self, num_layers: int = 18, pretrained: str | Path | None = None, translation_scale: float = 0.01):
         super().__init__()
         self.encoder = ResnetEncoder(num_layers, pretrained, num_input_images=2)
-        self.decoder = PoseDecoder(self.encoder.num_ch_enc[-1])
+        self.decoder = PoseDecoder(self.encoder.num_ch_enc[-1], translation_scale)
 
     def forward(self, earlier: torch.Tensor, later: torch.Tensor) -> torch.Tensor:
         axisangle, translation = self.decoder(self.encoder(torch.cat([earlier, later], dim=1))[-1])

@@ -58,7 +58,22 @@ from plnet_plugin.geometry import pixel_rays
 
 #: config fields that change the network or the meaning of its weights; a resume must match them
 ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frames", "modulation", "min_depth", "max_depth",
-                       "pose")
+                       "pose", "pose_translation_scale")
+
+
+def pose_scalars(cam_to_world: torch.Tensor, predicted: torch.Tensor) -> dict[str, float]:
+    """Errors of predicted target-to-source motions (B, S, 4, 4) against the data's camera poses
+    (B, F, 4, 4): mean rotation error and translation-direction error in degrees
+    (:func:`plnet_plugin.metrics.pose_errors`) and the median ratio of predicted to true
+    translation length (the scale the pose network has settled on)."""
+    from plnet_plugin.metrics.pose import pose_errors
+
+    true = relative_motion(cam_to_world.float()).flatten(0, 1).detach().cpu()
+    pred = predicted.detach().float().flatten(0, 1).cpu()
+    errors = pose_errors(true, pred)
+    scale = pred[:, :3, 3].norm(dim=1) / true[:, :3, 3].norm(dim=1).clamp_min(1e-9)
+    return {"pose/rot_err_deg": errors["mean_rot_deg"], "pose/t_err_deg": errors["mean_t_deg"],
+            "pose/t_scale": float(scale.median())}
 
 
 class NonFiniteLossError(RuntimeError):
@@ -240,16 +255,23 @@ class Trainer:
         B, S = color.shape[0], color.shape[1] - 1
         H, W = color.shape[-2:]
         target, sources = color[:, 0], color[:, 1:]
+        if cfg.depth == "gt":
+            if "depth_gt" not in batch:
+                raise ValueError("depth='gt' needs 'depth_gt' in the batch")
+            true_depth = batch["depth_gt"].float()
         rays = pixel_rays(K, H, W)
         terms: dict[str, torch.Tensor] = {}
         outputs: dict[int, dict] = {}
         for s in cfg.scales:
             head = heads[s]
-            depth = head["depth"]
+            depth = true_depth if cfg.depth == "gt" else head["depth"]
             if depth.shape[-2:] != (H, W):
                 depth = F.interpolate(depth, (H, W), mode="bilinear", align_corners=False)
+            warp_depth = depth
+            if cfg.normalise_depth and cfg.pose == "net":
+                warp_depth = depth / depth.mean(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
             warped, _ = warp_source(
-                sources.flatten(0, 1), depth.repeat_interleave(S, 0), poses.flatten(0, 1), K.repeat_interleave(S, 0)
+                sources.flatten(0, 1), warp_depth.repeat_interleave(S, 0), poses.flatten(0, 1), K.repeat_interleave(S, 0)
             )
             out = {"head": head, "depth": depth, "rays": rays, "points": depth * rays,
                    "warped": warped.view(B, S, *warped.shape[1:]), "poses": poses, "K": K}
@@ -318,6 +340,8 @@ class Trainer:
             self.scaler.update()
             self.scheduler.step()
         self.step += 1
+        if self.cfg.pose == "net" and "pose_gt" in batch:
+            scalars.update(pose_scalars(batch["pose_gt"], outputs[self.cfg.scales[0]]["poses"]))
         self._last_images = {"color": batch["color"][:, 0].detach().cpu(), "depth": outputs[self.cfg.scales[0]]["depth"].detach().cpu()}
         scalars["nonfinite_skipped"] = float(self.nonfinite_total)
         return scalars

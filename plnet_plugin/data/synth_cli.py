@@ -17,6 +17,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .synthetic.trajectory import CAMERA_MOTIONS
+
 #: scenes per split when --scenes is not given
 DEFAULT_SCENES = {"train": 8, "test": 2}
 
@@ -47,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="std of Gaussian sensor noise on [0, 1] colours (0: exact brightness constancy)")
     parser.add_argument("--supersample", type=_odd, default=3,
                         help="rays per pixel along each axis, odd; the colour averages them (3: 9 rays)")
+    parser.add_argument("--camera", choices=tuple(CAMERA_MOTIONS), default="handheld",
+                        help="camera-motion preset: handheld (slow, turning to face the room) or walk (walking pace, "
+                             "steady heading: more depth-dependent parallax)")
     parser.add_argument("--overwrite", action="store_true",
                         help="re-render every scene, also those complete with these or other settings")
     parser.add_argument("--workers", type=positive, default=1,
@@ -71,7 +76,7 @@ def main(args: argparse.Namespace) -> int:
     from .synthetic.writer import plan_synthetic_dataset, scene_seed, write_synthetic_dataset
 
     scenes = DEFAULT_SCENES[args.split] if args.scenes is None else args.scenes
-    settings = dict(noise_std=args.noise, supersample=args.supersample, overwrite=args.overwrite)
+    settings = dict(noise_std=args.noise, supersample=args.supersample, camera=args.camera, overwrite=args.overwrite)
     plans = plan_synthetic_dataset(args.out, args.split, scenes, args.frames, args.height, args.width, args.seed,
                                    **settings)[:scenes]
     write_synthetic_dataset(args.out, args.split, scenes, args.frames, args.height, args.width, args.seed,
@@ -81,9 +86,10 @@ def main(args: argparse.Namespace) -> int:
 
         from .synthetic.preview import preview_sheet
         from .synthetic.render import SyntheticScene
+        from .synthetic.scene import scene_config
 
         scene = SyntheticScene(scene_seed(args.split, args.seed, 0), args.height, args.width, args.frames,
-                               noise_std=args.noise, supersample=args.supersample)
+                               noise_std=args.noise, supersample=args.supersample, config=scene_config(args.camera))
         picks = sorted({0, args.frames // 3, 2 * args.frames // 3})
         args.preview.parent.mkdir(parents=True, exist_ok=True)
         cv2.imwrite(str(args.preview), preview_sheet(scene, picks)[..., ::-1])

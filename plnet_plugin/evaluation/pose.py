@@ -60,7 +60,7 @@ def load_pose_net(path: str | Path, map_location: str | torch.device = "cpu"):
 
     ckpt = load_checkpoint(path, map_location, required=("config", "model"))
     config = TrainConfig.from_dict(ckpt["config"]).resolve()
-    net = PoseNet(config.num_layers, None)
+    net = PoseNet(config.num_layers, None, config.pose_translation_scale)
     prefix = "pose."
     load_state(net, {k[len(prefix):]: v for k, v in ckpt["model"].items() if k.startswith(prefix)}, "pose network", path)
     return net.to(map_location).eval(), (config.height, config.width)

@@ -7,8 +7,8 @@ understands (``plan_synthetic_dataset`` says what it would keep, resume and rend
 """
 
 from .render import SyntheticScene, nyu_intrinsics, visible_segments
-from .scene import SceneConfig
-from .trajectory import TrajectoryConfig
+from .scene import SceneConfig, scene_config
+from .trajectory import CAMERA_MOTIONS, TrajectoryConfig
 from .writer import (
     TEST_SEED_OFFSET,
     DatasetMismatchError,
@@ -18,6 +18,7 @@ from .writer import (
 )
 
 __all__ = [
+    "CAMERA_MOTIONS",
     "TEST_SEED_OFFSET",
     "DatasetMismatchError",
     "SceneConfig",
@@ -25,6 +26,7 @@ __all__ = [
     "TrajectoryConfig",
     "nyu_intrinsics",
     "plan_synthetic_dataset",
+    "scene_config",
     "scene_seed",
     "visible_segments",
     "write_synthetic_dataset",

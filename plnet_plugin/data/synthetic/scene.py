@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from .materials import PRESETS, Material, material_table
-from .trajectory import Trajectory, TrajectoryConfig, sample_trajectory
+from .trajectory import CAMERA_MOTIONS, Trajectory, TrajectoryConfig, sample_trajectory
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,20 @@ class SceneConfig:
     ambient: tuple[float, float] = (0.3, 0.45)
     path_clearance: float = 0.45
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+
+
+def scene_config(camera: str = "handheld") -> SceneConfig:
+    """The default scene ranges with the camera-motion preset ``camera`` (:data:`CAMERA_MOTIONS`).
+
+    The presets differ only in how the camera moves, not in the draws of the room, so a seed gives
+    the same room, furniture and lights under every preset.
+
+    >>> scene_config("walk").trajectory.heading
+    'fixed'
+    """
+    if camera not in CAMERA_MOTIONS:
+        raise ValueError(f"camera must be one of {tuple(CAMERA_MOTIONS)}, got {camera!r}")
+    return SceneConfig(trajectory=CAMERA_MOTIONS[camera])
 
 
 @dataclass

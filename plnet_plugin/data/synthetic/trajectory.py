@@ -41,6 +41,20 @@ class TrajectoryConfig:
     roll: float = 2.0
     shake_position: float = 0.003
     shake_angle: float = 0.4
+    heading: str = "inward"
+
+
+#: where the camera looks while it walks the loop
+HEADINGS = ("inward", "fixed")
+
+#: camera-motion presets of the renderer (``SyntheticScene(camera=...)``, ``plnet synth --camera``)
+CAMERA_MOTIONS: dict[str, TrajectoryConfig] = {
+    # a slow walk that keeps turning to face the loop's centre and sweeps far left and right
+    "handheld": TrajectoryConfig(),
+    # a walk at walking pace with a steady heading and a gentle look-around
+    "walk": TrajectoryConfig(speed=(0.8, 1.2), yaw_sweep=(30.0, 60.0), sweep_period=(10.0, 20.0),
+                             pitch_sweep=4.0, roll=1.0, shake_angle=0.2, heading="fixed"),
+}
 
 
 def _look_rotation(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
@@ -78,6 +92,7 @@ class Trajectory:
     shake_ang: np.ndarray
     table_theta: np.ndarray
     table_length: np.ndarray
+    heading: str = "inward"
 
     def loop_points(self, theta: np.ndarray) -> np.ndarray:
         """(T, 2) horizontal positions of the loop at angles ``theta``."""
@@ -101,9 +116,13 @@ class Trajectory:
         frames = np.asarray(frames, dtype=np.float64)
         t = frames / self.fps
         pos = self.positions(frames)
-        inward = np.arctan2(self.centre[1] - pos[:, 1], self.centre[0] - pos[:, 0])
+        if self.heading == "inward":
+            base = np.arctan2(self.centre[1] - pos[:, 1], self.centre[0] - pos[:, 0])
+        else:  # the inward direction seen from the start of the loop, for the whole walk
+            start = self.positions(np.zeros(1))[0]
+            base = np.full_like(t, np.arctan2(self.centre[1] - start[1], self.centre[0] - start[0]))
         shake = _sines(t, *self.shake_ang)
-        yaw = inward + _sines(t, *self.sweep) + shake[0]
+        yaw = base + _sines(t, *self.sweep) + shake[0]
         pitch = self.pitch0 + _sines(t, *self.pitch_sweep) + shake[1]
         roll = _sines(t, *self.roll) + shake[2]
         out = np.tile(np.eye(4), (len(frames), 1, 1))
@@ -120,6 +139,8 @@ def sample_trajectory(
     The loop stays at least ``config.wall_clearance`` from every wall; the eye height stays in
     ``config.height``.
     """
+    if config.heading not in HEADINGS:
+        raise ValueError(f"heading must be one of {HEADINGS}, got {config.heading!r}")
     width, depth, height = room
     clear = config.wall_clearance
     if min(width, depth) < 2 * clear + 0.4:
@@ -144,7 +165,7 @@ def sample_trajectory(
                             rng.uniform(0, 2 * np.pi, (3, 3))]),
         shake_ang=np.stack([rng.uniform(0.3, 1.0, (3, 3)) * config.shake_angle * deg, rng.uniform(0.5, 2.0, (3, 3)),
                             rng.uniform(0, 2 * np.pi, (3, 3))]),
-        table_theta=np.zeros(1), table_length=np.zeros(1),
+        table_theta=np.zeros(1), table_length=np.zeros(1), heading=config.heading,
     )
     theta = np.linspace(0, 2 * np.pi, 4097)
     pts = draft.loop_points(draft.direction * theta)

@@ -43,6 +43,7 @@ import torch
 from tqdm import tqdm
 
 from .render import SyntheticScene
+from .scene import scene_config
 
 #: test-split seeds start here, far from any train seed
 TEST_SEED_OFFSET = 1_000_000
@@ -117,7 +118,7 @@ def _read_json(path: Path) -> dict | None:
 
 def plan_synthetic_dataset(
     out: str | Path, split: str, scenes: int, frames: int, height: int, width: int, seed: int = 0,
-    *, noise_std: float = 0.0, supersample: int = 3, overwrite: bool = False,
+    *, noise_std: float = 0.0, supersample: int = 3, camera: str = "handheld", overwrite: bool = False,
 ) -> list[ScenePlan]:
     """What :func:`write_synthetic_dataset` would do with each scene folder (same arguments); the
     folders of ``<out>/<split>`` beyond ``scenes`` come last, as ``"mismatch"``."""
@@ -127,12 +128,14 @@ def plan_synthetic_dataset(
             raise ValueError(f"{name} must be a positive int, got {value!r}")
     if not 0 <= seed < TEST_SEED_OFFSET - scenes:
         raise ValueError(f"seed must be in [0, {TEST_SEED_OFFSET - scenes}) to keep splits disjoint, got {seed}")
+    scene_config(camera)  # raises ValueError naming the presets
     root = Path(out) / split
     plans = []
     for i in range(scenes):
         directory = root / f"scene_{i:04d}"
         meta = {"generator_version": GENERATOR_VERSION, "seed": scene_seed(split, seed, i), "frames": frames,
-                "height": height, "width": width, "noise_std": noise_std, "supersample": supersample}
+                "height": height, "width": width, "noise_std": noise_std, "supersample": supersample,
+                "camera": camera}
         stored = _read_json(directory / "scene.json")
         partial = _partial_dir(directory)
         if overwrite or stored is None:
@@ -176,6 +179,7 @@ def write_synthetic_dataset(
     *,
     noise_std: float = 0.0,
     supersample: int = 3,
+    camera: str = "handheld",
     overwrite: bool = False,
     workers: int = 1,
 ) -> list[Path]:
@@ -193,6 +197,9 @@ def write_synthetic_dataset(
             over the pixel's footprint, see :class:`SyntheticScene`); 1 casts one ray per pixel,
             whose aliased textures raise the photometric error at the true depth and pose 2.4-fold
             at 96x128 (``docs/synthetic.md``).
+        camera: camera-motion preset (:data:`CAMERA_MOTIONS`): ``"handheld"``, a slow walk that
+            keeps turning to face the room, or ``"walk"``, walking pace with a steady heading
+            (``docs/synthetic.md`` measures the parallax of each).
         overwrite: re-render every scene and delete the split's scene folders beyond ``scenes``.
             By default complete scenes of the same parameters are kept (so calling this on first
             use is cheap the second time), interrupted renders resume, and complete scenes of
@@ -206,7 +213,7 @@ def write_synthetic_dataset(
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive int, got {workers!r}")
     plans = plan_synthetic_dataset(out, split, scenes, frames, height, width, seed, noise_std=noise_std,
-                                   supersample=supersample, overwrite=overwrite)
+                                   supersample=supersample, camera=camera, overwrite=overwrite)
     message = mismatch_message(plans)
     if message is not None and not overwrite:
         raise DatasetMismatchError(message)
@@ -254,7 +261,7 @@ def _resume_at(partial: Path, meta: dict) -> int:
 
 
 def write_scene(directory: Path, meta: dict, on_frame: Callable[[int], object] | None = None) -> int:
-    """Render one scene described by ``meta`` (seed, frames, height, width, noise_std, supersample)
+    """Render one scene described by ``meta`` (seed, frames, height, width, noise_std, supersample, camera)
     into ``directory``; returns the number of frames rendered.
 
     The frames go to a hidden folder beside it (``.scene_XXXX.partial``) that is renamed to
@@ -271,7 +278,7 @@ def write_scene(directory: Path, meta: dict, on_frame: Callable[[int], object] |
     (partial / "render.json").write_text(json.dumps(meta, indent=1) + "\n")
     frames, height, width = meta["frames"], meta["height"], meta["width"]
     scene = SyntheticScene(meta["seed"], height, width, frames, noise_std=meta["noise_std"],
-                           supersample=meta["supersample"])
+                           supersample=meta["supersample"], config=scene_config(meta["camera"]))
     K = scene.K
     (partial / "intrinsics.txt").write_text(
         f"{K[0, 0]:.10g} {K[1, 1]:.10g} {K[0, 2]:.10g} {K[1, 2]:.10g} {width} {height}\n")
