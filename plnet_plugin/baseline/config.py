@@ -46,10 +46,16 @@ METHOD_PRESETS: dict[str, dict[str, Any]] = {
 
 #: what ``--dataset`` sets for the fields left ``None``
 DATASET_PRESETS: dict[str, dict[str, Any]] = {
-    "nyu": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 10},
-    "folder": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 1},
-    # CPU-sized; frame_step 5 gives ~3 px parallax at 96x128 (docs/datasets.md)
-    "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 4, "lr_decay_epochs": [3], "frame_step": 5},
+    # the paper's schedule and Monodepth2's pose path
+    "nyu": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 10,
+            "normalise_depth": False, "pose_translation_scale": 0.01, "prior_warmup": 0},
+    "folder": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 1,
+               "normalise_depth": False, "pose_translation_scale": 0.01, "prior_warmup": 0},
+    # from scratch on 2 CPU cores: 96x128, the walking camera at k = 5 (about 4 px of flow, nearly
+    # all of it translation), a pose path whose scale cannot lag the depth's, and a warm-up of
+    # L_pc / L_lc over the first half (docs/experiments.md, "self-supervised from scratch")
+    "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 7, "lr_decay_epochs": [], "frame_step": 5,
+                  "normalise_depth": True, "pose_translation_scale": 0.1, "prior_warmup": 750},
 }
 
 
@@ -85,10 +91,12 @@ class TrainConfig:
     pose: str = _opt("net", "camera motion for view synthesis: the pose network, or the data's ground-truth "
                             "poses (synthetic data; a control that isolates the depth terms, metric depth)",
                      POSE_SOURCES)
-    normalise_depth: bool = _opt(True, "warp with each target depth divided by its mean, so the pose network's "
-                                       "translation is in units of the mean depth and neither network's initial "
-                                       "scale has to catch up with the other's (pose network only)")
-    pose_translation_scale: float = _opt(0.1, "pose decoder: translation per unit of raw output (Monodepth2: 0.01)")
+    normalise_depth: bool | None = _opt(None, "warp with each target depth divided by its mean, so the pose "
+                                              "network's translation is in units of the mean depth and neither "
+                                              "network's initial scale has to catch up with the other's (pose "
+                                              "network only; dataset preset: synthetic on, nyu/folder off as the paper)")
+    pose_translation_scale: float | None = _opt(None, "pose decoder: translation per unit of raw output (dataset "
+                                                      "preset: synthetic 0.1, nyu/folder 0.01 as Monodepth2)")
     depth: str = _opt("net", "depth for view synthesis: the depth network, or the data's ground-truth depth "
                              "(synthetic data; a control in which only the pose network learns)", DEPTH_SOURCES)
     # losses
@@ -98,8 +106,8 @@ class TrainConfig:
     w_smooth: float | None = _opt(None, "smoothness weight at scale 0 (divided by 2^s)")
     w_pc: float | None = _opt(None, "plane consistency L_pc weight (0 = off)")
     w_lc: float | None = _opt(None, "line consistency L_lc weight (0 = off)")
-    prior_warmup: int = _opt(0, "steps over which w_pc and w_lc ramp linearly up from 0 (0 = on from the start, "
-                                "the paper)")
+    prior_warmup: int | None = _opt(None, "steps over which w_pc and w_lc ramp linearly up from 0 (0 = on from the "
+                                          "start, the paper; dataset preset: synthetic 750, nyu/folder 0)")
     num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
     prior_cache: bool = _opt(True, "read the prior label maps cached by plnet priors (missing ones are computed, "
@@ -178,9 +186,9 @@ class TrainConfig:
                              f"dataset='synthetic' has (got dataset={self.dataset!r})")
         if self.depth == "gt" and self.pose == "gt":
             raise ValueError("depth='gt' with pose='gt' leaves nothing to learn from the photometric loss")
-        if not self.pose_translation_scale > 0:
+        if self.pose_translation_scale is not None and not self.pose_translation_scale > 0:
             raise ValueError(f"pose_translation_scale must be > 0, got {self.pose_translation_scale}")
-        if self.prior_warmup < 0:
+        if self.prior_warmup is not None and self.prior_warmup < 0:
             raise ValueError(f"prior_warmup must be >= 0, got {self.prior_warmup}")
         if self.num_workers < 0:
             raise ValueError(f"num_workers must be >= 0, got {self.num_workers}")

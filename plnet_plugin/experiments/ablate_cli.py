@@ -35,6 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(0 = the paper: on from the start)")
     parser.add_argument("--plugin", dest="plugins", action="append", default=[],
                         help="extra plugin module for every run (repeatable), e.g. gt_prior_labels")
+    parser.add_argument("--name", default="ablation_synthetic",
+                        help="file name stem of the results: NAME.json, NAME.md, NAME_points.png")
     parser.add_argument("--note", default="", help="a remark stored with the results (e.g. 'smoke run')")
 
 
@@ -49,8 +51,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"plnet ablate: error: {exc}", file=sys.stderr)
         return 2
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
-                          getattr(args, "command_line", ""), args.note)
+                          getattr(args, "command_line", ""), args.note, args.name)
     for protocol in PROTOCOLS:
         print(f"\n{protocol} instances\n{format_table(report['rows'], protocol)}")
-    print(f"\nwrote {args.out / 'ablation_synthetic.json'} ({report['seconds']['total']:.0f} s)")
+    print(f"\nwrote {args.out / (args.name + '.json')} ({report['seconds']['total']:.0f} s)")
     return 0

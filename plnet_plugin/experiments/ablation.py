@@ -8,7 +8,7 @@ instance sources: the paper's *pseudo* instances (superpixels and LSD lines of e
 and the *exact* ground-truth planes and segments. The constant-depth reference row is evaluated
 beside them.
 
-Outputs (in ``out``): ``ablation_synthetic.json`` (``{"rows": [{"row", "seed", "protocol",
+Outputs (in ``out``, file names starting with ``name``, default ``ablation_synthetic``): ``ablation_synthetic.json`` (``{"rows": [{"row", "seed", "protocol",
 "abs_rel", "rmse", "a1", "plane_avg_dev", "plane_ratio", "line_avg_dev", "line_ratio"}, ...],
 "command", "budget"}``), ``ablation_synthetic.md`` (Table 3's layout, mean and spread over seeds,
 one block per protocol) and ``ablation_synthetic_points.png`` (predicted point clouds of rows b
@@ -53,7 +53,8 @@ def row_config(row: str, seed: int, budget: AblationBudget, data: Path, out: Pat
 
 
 def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str, ...] = tuple(ROWS),
-                 progress: bool = True, command: str = "", note: str = "") -> dict:
+                 progress: bool = True, command: str = "", note: str = "",
+                 name: str = "ablation_synthetic") -> dict:
     """Train and evaluate every (row, seed); write the JSON, the Markdown table and the figure.
 
     Runs whose folder already holds a finished run of the same config are evaluated, not
@@ -95,14 +96,14 @@ def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str,
         "torch_threads": torch.get_num_threads(),
     }
     out.mkdir(parents=True, exist_ok=True)
-    (out / "ablation_synthetic.json").write_text(json.dumps(report, indent=2) + "\n")
+    (out / f"{name}.json").write_text(json.dumps(report, indent=2) + "\n")
     markdown = [f"# Table 3 ablation on the synthetic benchmark\n\n{note}\n\nCommand: `{command}`\n",
                 "Budget: " + ", ".join(f"{k}={v}" for k, v in report["budget"].items()) + "\n"]
     for protocol in PROTOCOLS:
         markdown.append(f"## {protocol} instances\n\n{format_table(results, protocol)}\n")
         change = report["relative_change_l_vs_b"][protocol]
         markdown.append("(l) vs (b): " + ", ".join(f"{k} {v:+.1%}" for k, v in change.items()) + "\n")
-    (out / "ablation_synthetic.md").write_text("\n".join(markdown))
+    (out / f"{name}.md").write_text("\n".join(markdown))
     if len(examples) == 2:
-        point_cloud_figure(examples, out / "ablation_synthetic_points.png")
+        point_cloud_figure(examples, out / f"{name}_points.png")
     return report

@@ -12,6 +12,7 @@ import argparse
 from dataclasses import dataclass
 
 from plnet_plugin.baseline.config import POSE_SOURCES
+from plnet_plugin.data.synthetic.trajectory import CAMERA_MOTIONS
 
 
 def check_budget(budget) -> None:
@@ -34,6 +35,8 @@ def check_budget(budget) -> None:
         budget.seeds = tuple(int(s) for s in budget.seeds)
     if budget.pose not in POSE_SOURCES:
         raise ValueError(f"pose must be one of {POSE_SOURCES}, got {budget.pose!r}")
+    if budget.camera not in CAMERA_MOTIONS:
+        raise ValueError(f"camera must be one of {tuple(CAMERA_MOTIONS)}, got {budget.camera!r}")
     if budget.frame_step is not None and budget.frame_step < 1:
         raise ValueError(f"frame_step must be >= 1, got {budget.frame_step!r}")
     if getattr(budget, "prior_warmup", 0) < 0:
@@ -70,6 +73,9 @@ class AblationBudget:
             (Monodepth2's 0.1-10 m by default). With ``pose="gt"`` depth is metric and that range
             starts the head at 0.19 m, 15x nearer than the rooms, where a seed can slide into the
             sigmoid's flat far end (depth = max everywhere); 0.5-20 m starts it at 1 m.
+        camera: camera-motion preset of the rendered rooms (``CAMERA_MOTIONS``): ``"walk"``
+            (walking pace, steady heading) or ``"handheld"`` (slow, turning to face the room, whose
+            flow is mostly rotation; docs/synthetic.md).
         data_seed: base seed of the rendered rooms.
         device: ``cpu``, ``cuda`` or ``auto``.
         prior_warmup: ``TrainConfig.prior_warmup`` of the rows with L_pc or L_lc (0 = the paper:
@@ -93,6 +99,7 @@ class AblationBudget:
     frame_step: int | None = None
     pose: str = "net"
     disparity_range: tuple[float, float] = (0.1, 10.0)
+    camera: str = "walk"
     data_seed: int = 0
     device: str = "auto"
     prior_warmup: int = 0
@@ -119,6 +126,9 @@ class DemoBudget:
         frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
         pose: ``"net"`` (the pose network) or ``"gt"`` (the rendered camera motion).
         disparity_range: (min, max) depth of the baseline's sigmoid disparity head.
+        camera: camera-motion preset of the rendered rooms (``CAMERA_MOTIONS``): ``"walk"``
+            (walking pace, steady heading) or ``"handheld"`` (slow, turning to face the room, whose
+            flow is mostly rotation; docs/synthetic.md).
         data_seed: base seed of the rendered rooms.
         device: ``cpu``, ``cuda`` or ``auto``.
     """
@@ -136,6 +146,7 @@ class DemoBudget:
     frame_step: int | None = None
     pose: str = "net"
     disparity_range: tuple[float, float] = (0.1, 10.0)
+    camera: str = "walk"
     data_seed: int = 0
     device: str = "auto"
 
@@ -160,6 +171,9 @@ def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudg
                         help="camera motion: the pose network (paper) or the rendered ground truth (control)")
     parser.add_argument("--disparity-range", type=float, nargs=2, default=defaults.disparity_range,
                         metavar=("MIN", "MAX"), help="depth range (m) of the sigmoid disparity head (rows b, d)")
+    parser.add_argument("--camera", choices=tuple(CAMERA_MOTIONS), default=defaults.camera,
+                        help="camera motion of the rendered rooms: walk (walking pace, steady heading) or handheld "
+                             "(slow, turning to face the room: mostly rotation)")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
 
 
@@ -168,4 +182,4 @@ def budget_arguments(args: argparse.Namespace) -> dict:
     return {"steps": args.steps, "height": args.height, "width": args.width, "batch_size": args.batch_size,
             "lr": args.lr, "train_scenes": args.train_scenes, "train_frames": args.train_frames,
             "test_scenes": args.test_scenes, "test_frames": args.test_frames, "frame_step": args.frame_step,
-            "pose": args.pose, "disparity_range": tuple(args.disparity_range)}
+            "pose": args.pose, "disparity_range": tuple(args.disparity_range), "camera": args.camera}

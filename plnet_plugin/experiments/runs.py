@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 
 #: TrainConfig fields that do not change what a run computes (ignored when reusing a finished run)
-DISPLAY_FIELDS = ("progress", "log_every", "tensorboard")
+DISPLAY_FIELDS = ("progress", "log_every", "tensorboard", "save_every")
 
 
 def prepare_data(root: str | Path, budget, progress: bool = True) -> Path:
@@ -30,7 +30,7 @@ def prepare_data(root: str | Path, budget, progress: bool = True) -> Path:
     for split, scenes, frames in (("train", budget.train_scenes, budget.train_frames),
                                   ("test", budget.test_scenes, budget.test_frames)):
         write_synthetic_dataset(root, split, scenes=scenes, frames=frames, height=budget.height, width=budget.width,
-                                seed=budget.data_seed, progress=progress)
+                                seed=budget.data_seed, camera=budget.camera, progress=progress)
     return root
 
 
@@ -44,15 +44,14 @@ def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, prog
     values = {"method": method, "dataset": "synthetic", "data": str(data), "out": str(out), "height": budget.height,
               "width": budget.width, "batch_size": budget.batch_size, "lr": budget.lr, "max_steps": budget.steps,
               "lr_decay_epochs": [], "seed": seed, "device": budget.device, "progress": progress,
-              "save_every": budget.steps, "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step,
+              "save_every": max(1, budget.steps // 4), "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step,
               "pose": budget.pose, "plugins": list(plugins)}
     values.update(overrides)
     config = TrainConfig(**values).resolve()
     if config.head == "disparity":
         low, high = budget.disparity_range
         config = dataclasses.replace(config, min_depth=low, max_depth=high).resolve()
-    if config.w_pc or config.w_lc:
-        config = dataclasses.replace(config, prior_warmup=prior_warmup).resolve()
+    config = dataclasses.replace(config, prior_warmup=prior_warmup if config.w_pc or config.w_lc else 0).resolve()
     return config
 
 
