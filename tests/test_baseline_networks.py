@@ -129,3 +129,20 @@ def test_depth_model_outputs_every_scale_and_validates_input():
         model(torch.rand(2, 3, 64, 96), K)
     with pytest.raises(ValueError, match="multiples of 32"):
         DepthModel(50, 96)
+
+
+def test_pose_translation_scale_multiplies_only_the_translation():
+    """PoseNet(translation_scale=s): the same weights give a translation s / 0.01 times Monodepth2's
+    and the same rotation; a scale <= 0 is refused."""
+    torch.manual_seed(0)
+    reference = PoseNet(18)
+    scaled = PoseNet(18, translation_scale=0.1)
+    scaled.load_state_dict(reference.state_dict())
+    reference.eval(), scaled.eval()
+    a, b = torch.rand(2, 3, 64, 64), torch.rand(2, 3, 64, 64)
+    with torch.no_grad():
+        T0, T1 = reference(a, b), scaled(a, b)
+    assert torch.allclose(T0[:, :3, :3], T1[:, :3, :3], atol=1e-6)
+    assert torch.allclose(10 * T0[:, :3, 3], T1[:, :3, 3], rtol=1e-4, atol=1e-7)
+    with pytest.raises(ValueError, match="translation_scale"):
+        PoseNet(18, translation_scale=0.0)

@@ -261,3 +261,30 @@ def test_ground_truth_depth_drives_the_warp_and_only_the_pose_net_learns(tmp_pat
         TrainConfig(dataset="nyu", depth="gt").resolve()
     with pytest.raises(ValueError, match="nothing to learn"):
         TrainConfig(depth="gt", pose="gt").resolve()
+
+
+@pytest.mark.parametrize("normalise", [True, False])
+def test_normalised_warp_makes_the_photometric_loss_blind_to_the_depth_scale(tmp_path, normalise):
+    """normalise_depth: the warp uses depth / mean(depth), so scaling the depth network's output by a
+    constant leaves the photometric loss unchanged (the pose net's translation is in mean-depth
+    units); without it the same scaling changes the warp and the loss."""
+    from plnet_plugin.data.synthetic.writer import write_synthetic_dataset
+
+    write_synthetic_dataset(tmp_path / "synth", "train", scenes=1, frames=12, height=64, width=96, progress=False,
+                            camera="walk")
+    cfg = tiny_config(tmp_path, tmp_path / "synth", width=96, frame_step=3, batch_size=2, normalise_depth=normalise)
+    trainer = Trainer(cfg)
+    trainer.model.eval()  # BatchNorm statistics must not move between the two forward passes
+    batch = trainer.to_device(next(iter(trainer.make_loader(0, 0))))
+    with torch.no_grad():
+        _, plain, _ = trainer.compute_losses(batch)
+        depth_forward = trainer.model.depth.forward
+
+        def scaled(*args, **kwargs):
+            out = depth_forward(*args, **kwargs)
+            return {s: {**h, "depth": 7.0 * h["depth"]} for s, h in out.items()}
+
+        trainer.model.depth.forward = scaled
+        _, far, _ = trainer.compute_losses(batch)
+    same = torch.allclose(plain["L_pe"], far["L_pe"], rtol=1e-5)
+    assert same == normalise, (float(plain["L_pe"]), float(far["L_pe"]))

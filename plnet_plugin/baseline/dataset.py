@@ -17,10 +17,16 @@ from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.runtime import on_main_first
 
 
+#: the synthetic train split ``plnet train`` renders when no ``--data`` is given, at the training
+#: resolution (the same rooms, frames and camera as ``plnet ablate``'s train split)
+DEFAULT_SYNTHETIC = {"scenes": 8, "frames": 120, "camera": "walk"}
+
+
 def default_data_root(config: TrainConfig) -> Path:
-    """Where ``plnet train`` keeps the generated synthetic set: ``$PLNET_CACHE`` or ``~/.cache/plnet_plugin``."""
+    """Where ``plnet train`` keeps the generated synthetic set: ``$PLNET_CACHE`` or
+    ``~/.cache/plnet_plugin``, then ``synthetic/<camera>-<height>x<width>``."""
     cache = Path(os.environ.get("PLNET_CACHE", Path.home() / ".cache" / "plnet_plugin"))
-    return cache / "synthetic" / "default"
+    return cache / "synthetic" / f"{DEFAULT_SYNTHETIC['camera']}-{config.height}x{config.width}"
 
 
 def build_dataset(config: TrainConfig, prepare: Callable[[dict], None] | None) -> Dataset:
@@ -43,5 +49,6 @@ def build_dataset(config: TrainConfig, prepare: Callable[[dict], None] | None) -
         from plnet_plugin.data import write_synthetic_dataset
 
         root = default_data_root(config)
-        on_main_first(lambda: write_synthetic_dataset(root, "train"))  # cheap when the scenes exist
+        on_main_first(lambda: write_synthetic_dataset(  # cheap when the scenes exist
+            root, "train", height=config.height, width=config.width, **DEFAULT_SYNTHETIC))
     return entry.reader()(root, entry.splits[0], options=options)

@@ -26,11 +26,11 @@ Example:
     >>> import tempfile
     >>> from plnet_plugin.data import write_synthetic_dataset
     >>> with tempfile.TemporaryDirectory() as root:
-    ...     _ = write_synthetic_dataset(root, "train", scenes=1, frames=8, height=48, width=64, progress=False)
+    ...     _ = write_synthetic_dataset(root, "train", scenes=1, frames=12, height=48, width=64, progress=False)
     ...     ds = SyntheticIndoor(root, height=24, width=32, augment=True)
     ...     sample = ds[0]
     >>> len(ds), ds.offsets
-    (2, (-3, 3))
+    (2, (-5, 5))
     >>> sample["color"].shape, sample["K"].shape, sample["depth_gt"].shape
     (torch.Size([3, 3, 24, 32]), torch.Size([3, 3]), torch.Size([1, 24, 32]))
 """
@@ -67,10 +67,11 @@ __all__ = [
 
 #: depth PNGs store millimetres
 DEPTH_PNG_SCALE = 1000.0
-#: default spacing of SyntheticIndoor clips, in rendered frames. At 30 frames/s and 0.3-0.5 m/s,
-#: k = 3 gives a median 4.3 cm / 2.4 deg between t and t+k (the trajectories of scene seeds 0-19,
-#: docs/datasets.md). ``plnet train``'s synthetic preset uses k = 5 (TrainConfig.frame_step).
-SYNTHETIC_FRAME_STEP = 3
+#: default spacing of SyntheticIndoor clips, in rendered frames, the same as ``plnet train``'s
+#: synthetic preset: with the ``walk`` camera (30 frames/s, 0.8-1.2 m/s) k = 5 gives a median
+#: 17 cm / 0.8 deg between t and t+k and 4.7 px of depth-dependent flow at 96x128
+#: (``benchmarks/bench_parallax.py``, docs/synthetic.md).
+SYNTHETIC_FRAME_STEP = 5
 #: file extensions of RGB frames, in order of preference
 RGB_EXTENSIONS = (".png", ".jpg", ".jpeg")
 
@@ -494,8 +495,7 @@ class SyntheticIndoor(SequenceDataset):
     """The embedded synthetic indoor video (``plnet synth``), read as a :class:`SequenceDataset`.
 
     Same arguments as :class:`SequenceDataset`; the default ``frame_step`` is
-    :data:`SYNTHETIC_FRAME_STEP`, a camera baseline at which self-supervision works on the
-    generator's trajectories (see ``docs/datasets.md``).
+    :data:`SYNTHETIC_FRAME_STEP`, the frame step of ``plnet train``'s synthetic preset.
     """
 
     default_frame_step = SYNTHETIC_FRAME_STEP

@@ -111,9 +111,12 @@ class AblationBudget:
 
 @dataclass
 class DemoBudget:
-    """The budget of ``plnet demo``: one seed, a small train split and two test rooms.
+    """The budget of ``plnet demo``: one seed, a small train split and eight test rooms.
 
-    docs/experiments.md gives the measured time of the defaults.
+    The defaults warp with the rendered camera motion (``pose="gt"``): from scratch on 2 CPU cores
+    the pose network does not find the motion within the demo's 10 minutes (docs/experiments.md,
+    "self-supervised from scratch"), and with the true motion both methods learn depth in a few
+    hundred steps. docs/experiments.md gives the measured time of the defaults.
 
     Attributes:
         steps: optimiser steps per method.
@@ -124,16 +127,20 @@ class DemoBudget:
         train_scenes, train_frames: synthetic train split (scenes x frames per scene).
         test_scenes, test_frames: synthetic test split (disjoint rooms).
         frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
-        pose: ``"net"`` (the pose network) or ``"gt"`` (the rendered camera motion).
-        disparity_range: (min, max) depth of the baseline's sigmoid disparity head.
+        pose: ``"gt"`` (the rendered camera motion, metric depth) or ``"net"`` (the pose network).
+        disparity_range: (min, max) depth of the baseline's sigmoid disparity head (0.5-20 m: with
+            metric depth, Monodepth2's 0.1-10 m starts the head at 0.19 m, 15x nearer than the rooms).
         camera: camera-motion preset of the rendered rooms (``CAMERA_MOTIONS``): ``"walk"``
             (walking pace, steady heading) or ``"handheld"`` (slow, turning to face the room, whose
             flow is mostly rotation; docs/synthetic.md).
         data_seed: base seed of the rendered rooms.
         device: ``cpu``, ``cuda`` or ``auto``.
+        prior_warmup: steps over which PLNet's L_pc and L_lc ramp up from 0.
+        workers: trainings run side by side, one single-threaded process each (1: one after the
+            other).
     """
 
-    steps: int = 250
+    steps: int = 800
     height: int = 96
     width: int = 128
     batch_size: int = 4
@@ -141,17 +148,21 @@ class DemoBudget:
     seed: int = 0
     train_scenes: int = 4
     train_frames: int = 60
-    test_scenes: int = 2
+    test_scenes: int = 8
     test_frames: int = 10
     frame_step: int | None = None
-    pose: str = "net"
-    disparity_range: tuple[float, float] = (0.1, 10.0)
+    pose: str = "gt"
+    disparity_range: tuple[float, float] = (0.5, 20.0)
     camera: str = "walk"
     data_seed: int = 0
     device: str = "auto"
+    prior_warmup: int = 400
+    workers: int = 2
 
     def __post_init__(self) -> None:
         check_budget(self)
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers!r}")
 
 
 def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudget | DemoBudget) -> None:

@@ -34,6 +34,20 @@ from plnet_plugin.experiments.runs import (
     train_run,
 )
 
+
+def train_runs(configs: list, workers: int) -> list[Path]:
+    """:func:`train_run` of every config, ``workers`` at a time in single-threaded processes
+    (1: one after the other in this process); returns the last checkpoints in order."""
+    if workers <= 1 or len(configs) <= 1:
+        return [train_run(config) for config in configs]
+    import multiprocessing
+
+    import torch
+
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(min(workers, len(configs)), initializer=torch.set_num_threads, initargs=(1,)) as pool:
+        return pool.map(train_run, configs)
+
 #: the two methods, shown in this order: (column title, TrainConfig method preset)
 METHODS = (("baseline", "baseline"), ("PLNet", "plnet"))
 #: the column of the untrained reference (:class:`~plnet_plugin.experiments.runs.ConstantDepth`)
@@ -81,6 +95,13 @@ def format_table(results: dict[str, dict]) -> str:
     return "\n".join(out)
 
 
+def demo_title(budget: DemoBudget) -> str:
+    """The title printed above the table: what was trained, and with which camera motion."""
+    motion = ("the rendered camera motion (--pose gt, a control: docs/experiments.md has the pose-network runs)"
+              if budget.pose == "gt" else "the pose network (self-supervised)")
+    return f"plnet demo: baseline vs PLNet, {budget.steps} steps from scratch, warping with {motion}"
+
+
 def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int = 2) -> dict:
     """Data, both trainings, both evaluations, table and figures; returns the demo's report."""
     tic = time.perf_counter()
@@ -88,11 +109,13 @@ def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int
     seconds = {"data": time.perf_counter() - tic}
     results, kept = {}, {}
     K = test_dataset(data, budget)[0]["K"]
+    configs = {method: train_config({}, budget.seed, budget, data, out / "runs" / method, progress, method=method,
+                                    prior_warmup=budget.prior_warmup) for _, method in METHODS}
+    start = time.perf_counter()
+    checkpoints = train_runs(list(configs.values()), budget.workers)
+    seconds["train"] = time.perf_counter() - start
     for name, method in METHODS:
-        start = time.perf_counter()
-        config = train_config({}, budget.seed, budget, data, out / "runs" / method, progress, method=method)
-        checkpoint = train_run(config)
-        seconds[f"train_{method}"] = time.perf_counter() - start
+        checkpoint = checkpoints[list(configs).index(method)]
         start = time.perf_counter()
         evaluation = evaluate_checkpoint(checkpoint, data, budget, progress, examples=examples,
                                          prior_cache=out / "pseudo_labels")
@@ -108,5 +131,5 @@ def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int
     report = {"budget": dataclasses.asdict(budget), "results": results, "seconds": seconds,
               "figures": [str(p) for p in figures], "table": format_table(results)}
     (out / "demo.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
-    (out / "demo.md").write_text(f"# plnet demo\n\n{report['table']}\n\nBudget: {report['budget']}\n")
+    (out / "demo.md").write_text(f"# {demo_title(budget)}\n\n{report['table']}\n\nBudget: {report['budget']}\n")
     return report

@@ -25,18 +25,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_budget_arguments(parser, defaults)
     parser.add_argument("--seed", type=int, default=defaults.seed)
     parser.add_argument("--device", default=defaults.device, help="cpu, cuda or auto")
+    parser.add_argument("--prior-warmup", type=int, default=defaults.prior_warmup,
+                        help="steps over which PLNet's L_pc and L_lc ramp up from 0")
+    parser.add_argument("--workers", type=int, default=defaults.workers,
+                        help="trainings run side by side, one single-threaded process each")
 
 
 def main(args: argparse.Namespace) -> int:
-    from plnet_plugin.experiments.demo import run_demo
+    from plnet_plugin.experiments.demo import demo_title, run_demo
 
     try:
-        budget = DemoBudget(**budget_arguments(args), seed=args.seed, device=args.device)
+        budget = DemoBudget(**budget_arguments(args), seed=args.seed, device=args.device,
+                            prior_warmup=args.prior_warmup, workers=args.workers)
     except ValueError as exc:
         print(f"plnet demo: error: {exc}", file=sys.stderr)
         return 2
     report = run_demo(budget, args.out, args.progress)
-    print(f"\n{report['table']}\n")
+    print(f"\n{demo_title(budget)}\n\n{report['table']}\n")
     print(f"figures: {', '.join(report['figures'])}")
     print(f"results: {args.out / 'demo.json'} ({report['seconds']['total']:.0f} s)")
     return 0
