@@ -6,7 +6,7 @@ synthetic rooms with the pseudo and the exact instances, prints the tables and w
 All options are those of ``plnet ablate --help``. The committed run (7 rows x 4 seeds = 28 runs of
 800 steps, with the ground-truth camera motion and a 400-step warm-up of L_pc and L_lc)::
 
-    python benchmarks/ablation.py --pose gt --disparity-range 0.5 20 --prior-warmup 400 --steps 800 --seeds 0 1 2 3
+    python benchmarks/ablation.py --camera handheld --pose gt --disparity-range 0.5 20 --prior-warmup 400 --steps 800 --seeds 0 1 2 3
 
 See docs/experiments.md for the committed runs and their exact commands.
 """

@@ -288,3 +288,19 @@ def test_normalised_warp_makes_the_photometric_loss_blind_to_the_depth_scale(tmp
         _, far, _ = trainer.compute_losses(batch)
     same = torch.allclose(plain["L_pe"], far["L_pe"], rtol=1e-5)
     assert same == normalise, (float(plain["L_pe"]), float(far["L_pe"]))
+
+
+def test_plnet_train_without_data_renders_the_walking_camera_at_the_training_size(tmp_path, monkeypatch):
+    """No --data: the synthetic train split is rendered once into $PLNET_CACHE at the run's own
+    resolution with the walking camera, and read back from there."""
+    from plnet_plugin.baseline import dataset as dataset_module
+
+    monkeypatch.setenv("PLNET_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setitem(dataset_module.DEFAULT_SYNTHETIC, "scenes", 1)
+    monkeypatch.setitem(dataset_module.DEFAULT_SYNTHETIC, "frames", 12)
+    cfg = TrainConfig(method="baseline", height=32, width=64, frame_step=5, device="cpu").resolve()
+    ds = dataset_module.build_dataset(cfg, None)
+    root = tmp_path / "cache" / "synthetic" / "walk-32x64"
+    meta = json.loads((root / "train" / "scene_0000" / "scene.json").read_text())
+    assert (meta["camera"], meta["height"], meta["width"], meta["frames"]) == ("walk", 32, 64, 12)
+    assert len(ds) == 2 and ds[0]["color"].shape == (3, 3, 32, 64)

@@ -4,11 +4,12 @@ A thin command line over :func:`plnet_plugin.experiments.ablation.run_ablation`:
 :class:`~plnet_plugin.experiments.budget.AblationBudget`, the results go to ``--out`` (default
 ``benchmarks/results``) and the runs and data to ``--work``. Example::
 
-    plnet ablate --pose gt --disparity-range 0.5 20 --prior-warmup 400 --steps 800 --seeds 0 1 2 3
-    plnet ablate --steps 800 --seeds 0 1 --out /tmp/ablation_pose_net    # the paper's pose network and schedule
+    plnet ablate --rows b f l --steps 1000 --prior-warmup 500 --seeds 0 1 --name ablation_selfsup
+    plnet ablate --camera handheld --pose gt --disparity-range 0.5 20 --prior-warmup 400 --steps 800 --seeds 0 1 2 3
 
-The committed run is the first. docs/experiments.md explains the control ``--pose gt`` and the
-warm-up of L_pc and L_lc (``--prior-warmup``).
+The first is the self-supervised ablation (pose network, walking camera; docs/self_supervised.md),
+the second the committed run with the rendered camera motion (docs/experiments.md, which explains
+the control ``--pose gt`` and the warm-up of L_pc and L_lc, ``--prior-warmup``).
 """
 
 from __future__ import annotations
@@ -35,6 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(0 = the paper: on from the start)")
     parser.add_argument("--plugin", dest="plugins", action="append", default=[],
                         help="extra plugin module for every run (repeatable), e.g. gt_prior_labels")
+    parser.add_argument("--normalise-depth", action=argparse.BooleanOptionalAction, default=None,
+                        help="warp with the target depth divided by its mean (default: the synthetic preset, on)")
+    parser.add_argument("--pose-translation-scale", type=float, default=None,
+                        help="pose decoder translation per unit of raw output (default: the synthetic preset, 0.1; "
+                             "Monodepth2: 0.01)")
     parser.add_argument("--name", default="ablation_synthetic",
                         help="file name stem of the results: NAME.json, NAME.md, NAME_points.png")
     parser.add_argument("--note", default="", help="a remark stored with the results (e.g. 'smoke run')")
@@ -46,7 +52,9 @@ def main(args: argparse.Namespace) -> int:
 
     try:
         budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
-                                device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins))
+                                device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
+                                normalise_depth=args.normalise_depth,
+                                pose_translation_scale=args.pose_translation_scale)
     except ValueError as exc:
         print(f"plnet ablate: error: {exc}", file=sys.stderr)
         return 2
