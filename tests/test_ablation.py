@@ -125,15 +125,19 @@ def test_budget_rejects_bad_values():
 def test_plnet_ablate_records_the_command_as_typed(monkeypatch, capsys):
     calls = []
 
-    def run_ablation(budget, out, work, rows, progress, command, note):
-        calls.append((budget, rows, command, note))
+    def run_ablation(budget, out, work, rows, progress, command, note, name):
+        calls.append((budget, rows, command, note, name))
         return {"rows": [], "seconds": {"total": 0.0}}
 
     monkeypatch.setattr(ablation, "run_ablation", run_ablation)
     assert cli.main(["ablate", "--steps", "3", "--rows", "b", "l", "--note", "two words", "--no-progress"]) == 0
-    (budget, rows, command, note), = calls
+    assert cli.main(["ablate", "--steps", "3", "--camera", "handheld", "--no-normalise-depth",
+                     "--pose-translation-scale", "0.01", "--name", "ablation_selfsup"]) == 0
+    (budget, rows, command, note, name), second = calls
     assert command == "plnet ablate --steps 3 --rows b l --note 'two words' --no-progress"
-    assert (budget.steps, rows, note) == (3, ("b", "l"), "two words")
+    assert (budget.steps, rows, note, name, budget.camera) == (3, ("b", "l"), "two words", "ablation_synthetic", "walk")
+    assert (second[0].camera, second[0].normalise_depth, second[0].pose_translation_scale, second[4]) == (
+        "handheld", False, 0.01, "ablation_selfsup")
 
 
 @pytest.mark.slow
@@ -143,7 +147,7 @@ def test_one_step_ablation_writes_the_issue_schema(tmp_path):
     report = ablation.run_ablation(budget, tmp_path / "results", tmp_path / "work", rows=("b", "l"),
                                    progress=False, command="pytest")
     saved = json.loads((tmp_path / "results" / "ablation_synthetic.json").read_text())
-    assert saved["command"] == "pytest" and saved["budget"]["steps"] == 1
+    assert saved["command"] == "pytest" and saved["budget"]["steps"] == 1 and saved["budget"]["camera"] == "walk"
     rows = ("const", "b", "l")
     assert {(r["row"], r["protocol"]) for r in saved["rows"]} == {(r, p) for r in rows for p in ("pseudo", "exact")}
     for row in saved["rows"]:
@@ -160,3 +164,21 @@ def test_one_step_ablation_writes_the_issue_schema(tmp_path):
     markdown = (tmp_path / "results" / "ablation_synthetic.md").read_text()
     assert "## exact instances" in markdown and "| (l) |" in markdown and "| (const) |" in markdown
     assert report["rows"] == saved["rows"]
+
+
+def test_row_l_is_plnet_train_with_its_synthetic_defaults_and_the_pose_path_is_a_budget_setting(tmp_path):
+    """Row (l) of a budget whose warm-up and schedule are the synthetic preset's trains what
+    ``plnet train --seed S`` trains (the self-supervised ablation reuses it as the default run);
+    the budget can switch every run back to Monodepth2's pose path."""
+    from plnet_plugin.experiments.runs import DISPLAY_FIELDS
+
+    default = TrainConfig(seed=1).resolve()
+    budget = AblationBudget(steps=default.max_steps, seeds=(1,), prior_warmup=default.prior_warmup)
+    row = ablation.row_config("l", 1, budget, tmp_path, tmp_path / "l", progress=False)
+    ignore = set(DISPLAY_FIELDS) | {"data", "out", "epochs"}
+    differ = {k for k, v in row.to_dict().items() if k not in ignore and v != getattr(default, k)}
+    assert differ == set(), differ
+    assert (row.normalise_depth, row.pose_translation_scale, row.frame_step) == (True, 0.1, 5)
+    paper = AblationBudget(steps=7, seeds=(1,), normalise_depth=False, pose_translation_scale=0.01)
+    cfg = ablation.row_config("b", 1, paper, tmp_path, tmp_path / "b", progress=False)
+    assert (cfg.normalise_depth, cfg.pose_translation_scale) == (False, 0.01)

@@ -16,6 +16,7 @@ from plnet_plugin.data.augment import AugmentConfig
 from plnet_plugin.data.folder import FolderVideo
 from plnet_plugin.data.nyu_train import NYUDepthV2Train
 from plnet_plugin.data.sequence import (
+    SYNTHETIC_FRAME_STEP,
     SequenceDataset,
     SyntheticIndoor,
     collate_samples,
@@ -126,7 +127,8 @@ def test_clip_options_explicit_offsets_and_the_options_object(layout_root: Path)
                                 augment=True)
     assert by_object.offsets == by_fields.offsets == (-2, -1, 1, 2)
     assert torch.equal(by_object[1]["color_aug"], by_fields[1]["color_aug"])
-    assert SyntheticIndoor(layout_root).offsets == (-3, 3) and NYUDepthV2Train.default_size == (288, 384)
+    assert SyntheticIndoor(layout_root).offsets == (-5, 5) == (-SYNTHETIC_FRAME_STEP, SYNTHETIC_FRAME_STEP)
+    assert NYUDepthV2Train.default_size == (288, 384)
     with pytest.raises(ValueError, match="distinct and non-zero"):
         ClipOptions(offsets=(0, 2))
     with pytest.raises(TypeError, match="unknown reader option"):

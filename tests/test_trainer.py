@@ -48,7 +48,7 @@ def tiny_config(tmp_path: Path, data: Path, **overrides) -> TrainConfig:
     values = {
         "dataset": "synthetic", "data": str(data), "height": HEIGHT, "width": WIDTH, "frame_step": 1, "batch_size": 2,
         "max_steps": 4, "out": str(tmp_path / "run"), "progress": False, "save_every": 100, "log_every": 1,
-        "augment": True, "method": "baseline", "seed": 0, "device": "cpu",
+        "augment": True, "method": "baseline", "seed": 0, "device": "cpu", "prior_warmup": 0,
     }
     values.update(overrides)
     return TrainConfig(**values)

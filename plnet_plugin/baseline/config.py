@@ -53,9 +53,9 @@ DATASET_PRESETS: dict[str, dict[str, Any]] = {
                "normalise_depth": False, "pose_translation_scale": 0.01, "prior_warmup": 0},
     # from scratch on 2 CPU cores: 96x128, the walking camera at k = 5 (about 4 px of flow, nearly
     # all of it translation), a pose path whose scale cannot lag the depth's, and a warm-up of
-    # L_pc / L_lc over the first half (docs/experiments.md, "self-supervised from scratch")
-    "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 7, "lr_decay_epochs": [], "frame_step": 5,
-                  "normalise_depth": True, "pose_translation_scale": 0.1, "prior_warmup": 750},
+    # L_pc / L_lc over the first half of 1000 steps (docs/self_supervised.md)
+    "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 5, "max_steps": 1000, "lr_decay_epochs": [],
+                  "frame_step": 5, "normalise_depth": True, "pose_translation_scale": 0.1, "prior_warmup": 500},
 }
 
 
@@ -107,7 +107,7 @@ class TrainConfig:
     w_pc: float | None = _opt(None, "plane consistency L_pc weight (0 = off)")
     w_lc: float | None = _opt(None, "line consistency L_lc weight (0 = off)")
     prior_warmup: int | None = _opt(None, "steps over which w_pc and w_lc ramp linearly up from 0 (0 = on from the "
-                                          "start, the paper; dataset preset: synthetic 750, nyu/folder 0)")
+                                          "start, the paper; dataset preset: synthetic 500, nyu/folder 0)")
     num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
     prior_cache: bool = _opt(True, "read the prior label maps cached by plnet priors (missing ones are computed, "

@@ -120,7 +120,7 @@ class AblationBudget:
 
 @dataclass
 class DemoBudget:
-    """The budget of ``plnet demo``: one seed, a small train split and eight test rooms.
+    """The budget of ``plnet demo``: one seed, the ablation's train split and eight test rooms.
 
     The defaults warp with the rendered camera motion (``pose="gt"``): from scratch on 2 CPU cores
     the pose network does not find the motion within the demo's 10 minutes (docs/experiments.md,
@@ -155,8 +155,8 @@ class DemoBudget:
     batch_size: int = 4
     lr: float = 1e-4
     seed: int = 0
-    train_scenes: int = 4
-    train_frames: int = 60
+    train_scenes: int = 8
+    train_frames: int = 120
     test_scenes: int = 8
     test_frames: int = 10
     frame_step: int | None = None

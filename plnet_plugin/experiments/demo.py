@@ -1,9 +1,9 @@
 """The demo: train the bundled baseline and PLNet briefly on synthetic rooms and compare them.
 
 1. render a small synthetic indoor video set (train and held-out test rooms) into ``OUT/data``;
-2. train the bundled baseline (``method="baseline"``: Monodepth2-style sigmoid disparity, L_ds,
-   per-pixel minimum photometric loss with auto-masking) and PLNet (``method="plnet"``: planar
-   head, L_cos, L_pc, L_lc, summed photometric loss) for the same few steps from scratch;
+2. train the baseline (Table 3's row (b): Monodepth2-style sigmoid disparity and L_ds, with
+   PLNet's summed photometric loss) and PLNet (``method="plnet"``: planar head, L_cos, L_pc, L_lc)
+   for the same few steps from scratch, side by side;
 3. evaluate both on the test rooms (``synthetic`` protocol of ``plnet eval``: depth, and flatness
    and straightness on the paper's pseudo instances and on the exact ground truth), beside a
    constant depth map, the untrained reference: perfectly flat, so a method's structure numbers
@@ -48,8 +48,10 @@ def train_runs(configs: list, workers: int) -> list[Path]:
     with context.Pool(min(workers, len(configs)), initializer=torch.set_num_threads, initargs=(1,)) as pool:
         return pool.map(train_run, configs)
 
-#: the two methods, shown in this order: (column title, TrainConfig method preset)
-METHODS = (("baseline", "baseline"), ("PLNet", "plnet"))
+#: the two methods, shown in this order: (column title, TrainConfig method preset, overrides). The
+#: baseline is Table 3's row (b): Monodepth2's sigmoid disparity head and L_ds with PLNet's summed
+#: photometric loss, so the two columns differ only in the head and the priors
+METHODS = (("baseline", "baseline", {"photometric": "sum"}), ("PLNet", "plnet", {}))
 #: the column of the untrained reference (:class:`~plnet_plugin.experiments.runs.ConstantDepth`)
 REFERENCE = "constant depth"
 
@@ -70,7 +72,7 @@ STRUCTURE_ROWS = (
 def table_lines(results: dict[str, dict]) -> list[tuple[str, str, list[float], bool]]:
     """(section, metric, values per column, lower is better) for every row of the demo table; the
     columns are the methods, then the constant-depth reference when ``results`` has it."""
-    columns = [name for name, _ in METHODS] + ([REFERENCE] if REFERENCE in results else [])
+    columns = [name for name, _, _ in METHODS] + ([REFERENCE] if REFERENCE in results else [])
     lines = [(section, label, [results[name][a][b] for name in columns], lower)
              for section, label, (a, b), lower in TABLE_ROWS]
     for source in ("pseudo", "exact"):
@@ -83,7 +85,7 @@ def table_lines(results: dict[str, dict]) -> list[tuple[str, str, list[float], b
 def format_table(results: dict[str, dict]) -> str:
     """The side-by-side Markdown table (baseline | PLNet | change [| constant depth])."""
     reference = REFERENCE in results
-    head = "| metric | | " + " | ".join(name for name, _ in METHODS) + " | PLNet vs baseline |"
+    head = "| metric | | " + " | ".join(name for name, _, _ in METHODS) + " | PLNet vs baseline |"
     out = [head + (f" {REFERENCE} (untrained) |" if reference else ""), "|---" * (5 + reference) + "|"]
     for section, label, values, lower in table_lines(results):
         base, plnet = values[:2]
@@ -109,12 +111,13 @@ def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int
     seconds = {"data": time.perf_counter() - tic}
     results, kept = {}, {}
     K = test_dataset(data, budget)[0]["K"]
-    configs = {method: train_config({}, budget.seed, budget, data, out / "runs" / method, progress, method=method,
-                                    prior_warmup=budget.prior_warmup) for _, method in METHODS}
+    configs = {method: train_config(overrides, budget.seed, budget, data, out / "runs" / method, progress,
+                                    method=method, prior_warmup=budget.prior_warmup)
+               for _, method, overrides in METHODS}
     start = time.perf_counter()
     checkpoints = train_runs(list(configs.values()), budget.workers)
     seconds["train"] = time.perf_counter() - start
-    for name, method in METHODS:
+    for name, method, _ in METHODS:
         checkpoint = checkpoints[list(configs).index(method)]
         start = time.perf_counter()
         evaluation = evaluate_checkpoint(checkpoint, data, budget, progress, examples=examples,
