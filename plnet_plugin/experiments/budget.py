@@ -123,9 +123,9 @@ class DemoBudget:
     """The budget of ``plnet demo``: one seed, the ablation's train split and eight test rooms.
 
     The defaults warp with the rendered camera motion (``pose="gt"``): from scratch on 2 CPU cores
-    the pose network does not find the motion within the demo's 10 minutes (docs/experiments.md,
-    "self-supervised from scratch"), and with the true motion both methods learn depth in a few
-    hundred steps. docs/experiments.md gives the measured time of the defaults.
+    the pose network does not learn the motion within the demo's minutes
+    (docs/self_supervised.md), and with the true motion both methods learn depth in a few hundred
+    steps. docs/experiments.md gives the measured time of the defaults.
 
     Attributes:
         steps: optimiser steps per method.
