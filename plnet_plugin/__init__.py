@@ -25,6 +25,7 @@ _EXPORTS: dict[str, str] = {
     # head
     "PlanarHead": "plnet_plugin.head",
     "wrap_depth_net": "plnet_plugin.head",
+    "IntrinsicsBoundNet": "plnet_plugin.head",
     # keyset sampling
     "sample_point_sets": "plnet_plugin.sampling",
     "instance_index": "plnet_plugin.sampling",

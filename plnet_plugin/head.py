@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 
 import torch
 from torch import nn
 
-from plnet_plugin.geometry import coefficients_to_disparity, coefficients_to_normals
-from plnet_plugin.validation import check_same_grid, check_tensor
+from plnet_plugin.geometry import coefficients_to_disparity, coefficients_to_normals, pixel_rays
+from plnet_plugin.validation import check_intrinsics, check_same_grid, check_tensor
 
 #: the reference code's guard in depth = 1 / (disp + eps)
 DISPARITY_EPS = 1e-7
@@ -204,3 +205,72 @@ def wrap_depth_net(
         for scale in feature_modules
     }
     return PlanarDepthNet(net, heads, feature_modules)
+
+
+class IntrinsicsBoundNet(nn.Module):
+    """A :class:`PlanarDepthNet` called as ``net(image) -> depth``, with rays from a bound K.
+
+    Frameworks call their depth network with the image alone (``depth = depth_net(img)``, e.g. in
+    photometric losses for every frame), but PlanarHead needs the rays of each pixel. Bind the
+    batch's intrinsics around such code; every call inside the block builds the rays from them at
+    the image's resolution and is recorded, so the caller can pick the head outputs it needs::
+
+        net = pp.IntrinsicsBoundNet(pp.wrap_depth_net(depth_net, {0: "decoder.conv0"}, in_channels=16))
+        with net.bind(K) as calls:          # K (B, 3, 3) in pixels at the images' resolution
+            loss = framework_loss(net)      # calls net(tgt), net(ref), ...
+        image, outputs = calls[0]           # the input and {scale: head dict} of the first call
+
+    Args:
+        planar: the wrapped network (:func:`wrap_depth_net`).
+        scale: the scale whose ``"depth"`` ``forward`` returns (0: the finest).
+        intrinsics: K (3, 3) or (B, 3, 3) used when no K is bound (e.g. validation batches that carry
+            none), or None: calling without a bound K is then an error.
+
+    Example:
+        >>> net = nn.Sequential(nn.Conv2d(3, 8, 3, padding=1), nn.ELU(), nn.Conv2d(8, 1, 1))
+        >>> bound = IntrinsicsBoundNet(wrap_depth_net(net, {0: "1"}, in_channels=8))
+        >>> K = torch.tensor([[[10.0, 0, 4], [0, 10.0, 3], [0, 0, 1]]])
+        >>> with bound.bind(K) as calls:
+        ...     depth = bound(torch.rand(1, 3, 6, 8))
+        >>> depth.shape, sorted(calls[0][1][0])
+        (torch.Size([1, 1, 6, 8]), ['coeff', 'depth', 'disp', 'normal', 'raw'])
+    """
+
+    def __init__(self, planar: PlanarDepthNet, scale: int = 0, intrinsics: torch.Tensor | None = None) -> None:
+        super().__init__()
+        if not isinstance(planar, PlanarDepthNet):
+            raise ValueError(f"planar must be a PlanarDepthNet (from wrap_depth_net), got {type(planar).__name__}")
+        if str(scale) not in planar.heads:
+            raise ValueError(f"scale {scale} has no PlanarHead; the network has scales {sorted(planar.feature_modules)}")
+        self.planar = planar
+        self.scale = int(scale)
+        self.intrinsics = None if intrinsics is None else check_intrinsics(intrinsics)
+        self._K: torch.Tensor | None = None
+        self._calls: list | None = None
+
+    @contextmanager
+    def bind(self, K: torch.Tensor | None) -> Iterator[list]:
+        """Use ``K`` (B, 3, 3) or (3, 3) for the calls in the block (None: the default ``intrinsics``).
+
+        Yields the list that receives ``(image, {scale: head dict})`` for every call in the block.
+        """
+        if self._calls is not None:
+            raise RuntimeError("IntrinsicsBoundNet.bind blocks cannot be nested")
+        self._K = None if K is None else check_intrinsics(K)
+        self._calls = calls = []
+        try:
+            yield calls
+        finally:
+            self._K = self._calls = None
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        check_tensor(image, "image", 4, channels=3)
+        K = self._K if self._K is not None else self.intrinsics
+        if K is None:
+            raise ValueError(
+                "IntrinsicsBoundNet needs intrinsics: call it inside `with net.bind(K):` or give intrinsics= (3, 3)"
+            )
+        outputs = self.planar(image, pixel_rays(K.to(image.device, image.dtype), *image.shape[-2:]))
+        if self._calls is not None:
+            self._calls.append((image, outputs))
+        return outputs[self.scale]["depth"]

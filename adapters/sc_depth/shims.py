@@ -1,0 +1,240 @@
+"""What sc_depth_pl (bf45d4d, written for pytorch-lightning 1.7) needs from current libraries.
+
+:func:`apply_compat_shims` patches library objects in memory, each only when its behaviour is
+missing, and never the checkout's files. See its docstring for the list.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import urllib.parse
+import warnings
+
+import torch
+
+from plnet_plugin.adapters.monodepth2 import _shim_model_urls as shim_model_urls
+
+#: Lightning 1.x epoch-end hooks -> (the step whose outputs they received, the Lightning 2 hook)
+EPOCH_END_HOOKS = {
+    "validation_epoch_end": ("validation_step", "on_validation_epoch_end"),
+    "test_epoch_end": ("test_step", "on_test_epoch_end"),
+}
+
+
+# --------------------------------------------------------------------------- ImageNet weights
+
+
+def _resnet_builders() -> dict[str, str]:
+    """URL of each torchvision ResNet ImageNet file -> the builder's name in torchvision.models."""
+    from torchvision.models import resnet
+
+    enums = {
+        "resnet18": resnet.ResNet18_Weights,
+        "resnet34": resnet.ResNet34_Weights,
+        "resnet50": resnet.ResNet50_Weights,
+        "resnet101": resnet.ResNet101_Weights,
+        "resnet152": resnet.ResNet152_Weights,
+    }
+    return {weights.url: name for name, enum in enums.items() for weights in enum}
+
+
+def _offline_safe(load):
+    """``load_state_dict_from_url`` that returns random ResNet weights when the download fails.
+
+    A cached file loads as before; an uncached one is downloaded as before. Only when that download
+    raises ``OSError`` (no network: ``URLError`` is one) for one of torchvision's ResNet ImageNet
+    files does it warn and return the state dict of a randomly initialised ResNet of that depth,
+    so the network trains from scratch instead of the run failing.
+    """
+    builders = _resnet_builders()
+
+    def load_state_dict_from_url(url, model_dir=None, *args, **kwargs):
+        try:
+            return load(url, model_dir, *args, **kwargs)
+        except OSError as error:
+            if url not in builders:
+                raise
+            import torchvision.models
+
+            folder = model_dir or os.path.join(torch.hub.get_dir(), "checkpoints")
+            name = kwargs.get("file_name") or os.path.basename(urllib.parse.urlparse(url).path)
+            warnings.warn(
+                f"cannot download the ImageNet weights {name} ({error}); the {builders[url]} starts from random "
+                f"weights. To use ImageNet weights offline, put the file at {os.path.join(folder, name)}",
+                stacklevel=2,
+            )
+            return getattr(torchvision.models, builders[url])(weights=None).state_dict()
+
+    load_state_dict_from_url._plnet_shim = True
+    return load_state_dict_from_url
+
+
+def _shim_offline_weights() -> bool:
+    import torchvision.models._api as api
+
+    if getattr(torch.hub.load_state_dict_from_url, "_plnet_shim", False):
+        return False
+    torch.hub.load_state_dict_from_url = _offline_safe(torch.hub.load_state_dict_from_url)
+    api.load_state_dict_from_url = _offline_safe(api.load_state_dict_from_url)
+    return True
+
+
+# --------------------------------------------------------------------------- Lightning 2
+
+
+def _collecting(step, buffer: str):
+    def collecting_step(self, *args, **kwargs):
+        out = step(self, *args, **kwargs)
+        self.__dict__.setdefault(buffer, []).append(out)
+        return out
+
+    collecting_step._plnet_collects = buffer
+    return collecting_step
+
+
+def _feeding(epoch_end, hook, buffer: str):
+    def on_epoch_end(self):
+        epoch_end(self, self.__dict__.pop(buffer, []))
+        hook(self)
+
+    on_epoch_end._plnet_feeds = hook
+    return on_epoch_end
+
+
+def adapt_epoch_end_hooks(cls: type) -> bool:
+    """Give a Lightning 1.x module class the Lightning 2 form of its ``*_epoch_end(outputs)`` hooks.
+
+    For each of ``validation_epoch_end`` / ``test_epoch_end`` defined in ``cls`` itself: the
+    matching ``*_step`` appends its return value to a per-instance list, a new
+    ``on_*_epoch_end`` passes that list to the old hook (then runs the ``on_*_epoch_end`` the
+    class had), and the old name is set to None, which Lightning 2's check for removed hooks
+    accepts. A subclass overriding the old hook replaces its parent's, as in Lightning 1.x. One
+    dataloader per stage, as in sc_depth_pl.
+
+    Returns:
+        Whether ``cls`` was changed.
+    """
+    changed = False
+    for old, (step_name, hook_name) in EPOCH_END_HOOKS.items():
+        epoch_end = cls.__dict__.get(old)
+        if not callable(epoch_end):
+            continue
+        buffer = f"_plnet_{step_name}_outputs"
+        step = getattr(cls, step_name)
+        if getattr(step, "_plnet_collects", None) != buffer:
+            setattr(cls, step_name, _collecting(step, buffer))
+        hook = getattr(cls, hook_name)
+        setattr(cls, hook_name, _feeding(epoch_end, getattr(hook, "_plnet_feeds", hook), buffer))
+        setattr(cls, old, None)
+        changed = True
+    return changed
+
+
+def _subclasses(cls: type) -> list[type]:
+    found = []
+    for sub in cls.__subclasses__():
+        found += [sub, *_subclasses(sub)]
+    return found
+
+
+def _shim_epoch_end_hooks() -> bool:
+    try:
+        from pytorch_lightning import LightningModule
+    except ImportError:
+        return False
+    current = LightningModule.__dict__.get("__init_subclass__")
+    if hasattr(LightningModule, "validation_epoch_end") or getattr(getattr(current, "__func__", None), "_plnet_shim", False):
+        return False  # Lightning 1.x, or already applied
+
+    def __init_subclass__(cls, **kwargs):
+        if current is not None:
+            current.__func__(cls, **kwargs)
+        else:
+            super(LightningModule, cls).__init_subclass__(**kwargs)
+        adapt_epoch_end_hooks(cls)
+
+    __init_subclass__._plnet_shim = True
+    LightningModule.__init_subclass__ = classmethod(__init_subclass__)
+    for sub in _subclasses(LightningModule):
+        adapt_epoch_end_hooks(sub)
+    return True
+
+
+def _add_images(self, tag, img_tensor, global_step=None, *args, **kwargs) -> None:
+    """Write (N, 3, H, W) images in [0, 1] as one PNG grid under ``<log_dir>/images``."""
+    from torchvision.utils import save_image
+
+    folder = os.path.join(self.log_dir, "images")
+    os.makedirs(folder, exist_ok=True)
+    name = f"{tag.replace('/', '_')}_{0 if global_step is None else int(global_step):06d}.png"
+    images = torch.as_tensor(img_tensor).detach().float().cpu()
+    save_image(images if images.ndim == 4 else images[None], os.path.join(folder, name))
+
+
+def _shim_csv_images() -> bool:
+    try:
+        from lightning_fabric.loggers.csv_logs import _ExperimentWriter
+    except ImportError:
+        return False
+    if hasattr(_ExperimentWriter, "add_images"):
+        return False
+    _ExperimentWriter.add_images = _add_images
+    _ExperimentWriter.add_image = _add_images
+    return True
+
+
+def _shim_namespace_checkpoints() -> bool:
+    from torch.serialization import add_safe_globals, get_safe_globals
+
+    if argparse.Namespace in get_safe_globals():
+        return False
+    add_safe_globals([argparse.Namespace])
+    return True
+
+
+#: shim name -> function applying it when missing; see :func:`apply_compat_shims`
+SHIMS = {
+    "torchvision.models.resnet.model_urls": shim_model_urls,
+    "ImageNet weights offline": _shim_offline_weights,
+    "Lightning 2 epoch-end hooks": _shim_epoch_end_hooks,
+    "CSVLogger add_images": _shim_csv_images,
+    "argparse.Namespace in weights_only checkpoints": _shim_namespace_checkpoints,
+}
+
+
+def apply_compat_shims() -> tuple[str, ...]:
+    """Let an unmodified sc_depth_pl checkout run on current torch, torchvision and Lightning 2.
+
+    Call it before importing the checkout's modules. Each shim patches only what is missing, so a
+    second call (or old libraries) changes nothing:
+
+    - ``torchvision.models.resnet.model_urls`` (removed in torchvision 0.13), read by the pose
+      network's two-image encoder when pretrained: the URLs of torchvision's ``IMAGENET1K_V1`` files.
+    - ImageNet weights offline: the checkout's ``DepthNet`` and ``PoseNet`` default to
+      ``pretrained=True``. ``torch.hub.load_state_dict_from_url`` (and torchvision's copy of it)
+      still loads a cached file and still downloads an uncached one; when the download fails with
+      ``OSError`` (offline) for a torchvision ResNet file, it warns and returns a randomly
+      initialised ResNet's weights, so the network starts from scratch instead of the run failing.
+    - Lightning 2 epoch-end hooks: ``LightningModule`` subclasses that define
+      ``validation_epoch_end(outputs)`` or ``test_epoch_end(outputs)`` (removed in Lightning 2.0,
+      which refuses to train such a module) get them called from ``on_validation_epoch_end`` /
+      ``on_test_epoch_end`` with the collected step outputs (:func:`adapt_epoch_end_hooks`); classes
+      defined before the call are adapted too.
+    - logger fallback: Lightning's ``CSVLogger`` (the default logger when TensorBoard is not
+      installed) gains ``experiment.add_images`` / ``add_image``, which the checkout calls on
+      ``self.logger.experiment``; they write PNG grids to ``<log_dir>/images/``.
+    - ``argparse.Namespace`` is allowed in ``torch.load(weights_only=True)`` (the default since
+      torch 2.6): the checkout saves its options namespace as the checkpoint's hyperparameters, so
+      ``load_from_checkpoint`` in its ``test.py`` / ``inference.py`` fails without it.
+
+    Returns:
+        The names of the shims applied by this call (empty when nothing was missing).
+
+    Example:
+        >>> applied = apply_compat_shims()
+        >>> import torchvision.models.resnet as resnet
+        >>> "resnet18" in resnet.model_urls, apply_compat_shims()
+        (True, ())
+    """
+    return tuple(name for name, shim in SHIMS.items() if shim())
