@@ -6,6 +6,7 @@ wrong call fails at its entry point instead of deep inside a broadcast.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 
@@ -41,11 +42,51 @@ def check_finite(x: torch.Tensor, name: str) -> None:
 def check_labels(labels, name: str = "labels") -> None:
     """Check an integer label map batch of shape (B, H, W)."""
     if not isinstance(labels, torch.Tensor):
-        raise ValueError(f"{name} must be a torch.Tensor, got {type(labels).__name__}")
+        hint = ": convert with torch.from_numpy" if isinstance(labels, np.ndarray) else ""
+        raise ValueError(f"{name} must be a torch.Tensor, got {type(labels).__name__}{hint}")
+    if labels.ndim == 2:
+        raise ValueError(
+            f"{name} must have shape (B, H, W), got one image's map of shape {tuple(labels.shape)}: "
+            f"add the batch dimension, {name}[None], or stack the maps of a batch with torch.stack"
+        )
     if labels.ndim != 3:
         raise ValueError(f"{name} must have shape (B, H, W), got shape {tuple(labels.shape)}")
     if labels.is_floating_point() or labels.is_complex() or labels.dtype == torch.bool:
         raise ValueError(f"{name} must be an integer tensor of instance ids, got dtype {labels.dtype}")
+
+
+def batch_labels(labels, batch: int, device: torch.device, name: str = "labels") -> torch.Tensor:
+    """Label maps as an integer (B, H, W) tensor on ``device``.
+
+    Also accepts numpy arrays (what the extractors return) and, for a batch of one image, a single
+    (H, W) map; an (H, W) map for a larger batch raises ``ValueError`` naming the fix.
+    """
+    if isinstance(labels, np.ndarray):
+        labels = torch.from_numpy(labels).to(device)
+    if isinstance(labels, torch.Tensor) and labels.ndim == 2 and batch == 1:
+        labels = labels.unsqueeze(0)
+    check_labels(labels, name)
+    return labels
+
+
+#: values this far outside [0, 1] still round into 0..255 (half a grey level)
+RANGE_TOLERANCE = 0.5 / 255
+
+
+def check_unit_range(image: torch.Tensor, name: str) -> None:
+    """Check that ``image`` holds colours in [0, 1] (skipped while tracing, see :func:`tracing`).
+
+    A normalised image, e.g. (x - 0.45) / 0.225, gives other priors and another L_cos edge weight
+    without any error, so it is refused with the range it had.
+    """
+    if tracing() or image.numel() == 0:
+        return
+    low, high = float(image.min()), float(image.max())
+    if low < -RANGE_TOLERANCE or high > 1 + RANGE_TOLERANCE:
+        raise ValueError(
+            f"{name} must hold colours in [0, 1], got values in [{low:.3g}, {high:.3g}]; un-normalise a "
+            "normalised image first (x * std + mean)"
+        )
 
 
 def check_same_grid(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from plnet_plugin.validation import check_same_grid, check_tensor
+from plnet_plugin.validation import check_same_grid, check_tensor, check_unit_range
 
 
 def edge_aware_smoothness(field: torch.Tensor, image: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:
@@ -45,7 +45,8 @@ def planar_smoothness(coeff: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
 
     Args:
         coeff: float (B, 3, H, W) plane coefficients.
-        image: float (B, 3, H, W) target image.
+        image: float (B, 3, H, W) target image in [0, 1] (the edge weight and the paper's weight 0.2
+            assume that range; a normalised image raises ``ValueError``).
 
     Returns:
         Scalar tensor; 0 for coefficients constant over the image.
@@ -56,6 +57,8 @@ def planar_smoothness(coeff: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
         0.0
     """
     check_tensor(coeff, "coeff", 4, channels=3)
+    check_tensor(image, "image", 4, channels=3)
+    check_unit_range(image, "image")
     return edge_aware_smoothness(coeff, image)
 
 

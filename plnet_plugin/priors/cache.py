@@ -35,7 +35,7 @@ import numpy as np
 from plnet_plugin.data.images import IMAGE_SUFFIXES, ImageReadError, read_rgb
 
 from .lines import extract_lines
-from .superpixels import DEFAULT_K, REFERENCE_AREA, extract_superpixels
+from .superpixels import DEFAULT_K, REFERENCE_AREA, as_rgb_uint8, extract_superpixels
 
 logger = logging.getLogger(__name__)
 
@@ -155,7 +155,8 @@ def compute_priors(rgb_uint8: np.ndarray, **params) -> tuple[np.ndarray, np.ndar
     """Both prior label maps of an image.
 
     Args:
-        rgb_uint8: (H, W, 3) uint8 RGB image.
+        rgb_uint8: (H, W, 3) uint8 RGB image, numpy or torch, or a float torch (3, H, W) image in
+            [0, 1] (:func:`~plnet_plugin.priors.superpixels.as_rgb_uint8`).
         **params: fields of :class:`PriorConfig` overriding its defaults.
 
     Returns:
@@ -169,6 +170,7 @@ def compute_priors(rgb_uint8: np.ndarray, **params) -> tuple[np.ndarray, np.ndar
         (2, 1)
     """
     config = _config(params)
+    rgb_uint8 = as_rgb_uint8(rgb_uint8)
     plane = extract_superpixels(rgb_uint8, config.k, config.sigma, config.min_size, config.min_area, config.reference_area)
     line, _ = extract_lines(rgb_uint8, config.min_length_ratio, config.distance, config.lsd_scale, config.lsd_refine)
     return plane, line

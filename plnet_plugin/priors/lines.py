@@ -18,7 +18,7 @@ import math
 import cv2
 import numpy as np
 
-from .superpixels import _check_rgb
+from .superpixels import as_rgb_uint8
 
 #: LSD refinement modes by name.
 LSD_REFINE = {"none": cv2.LSD_REFINE_NONE, "standard": cv2.LSD_REFINE_STD, "advanced": cv2.LSD_REFINE_ADV}
@@ -210,7 +210,8 @@ def extract_lines(
     """Line-prior label map: LSD segments longer than a tenth of the diagonal and their pixels.
 
     Args:
-        rgb_uint8: (H, W, 3) uint8 RGB image.
+        rgb_uint8: (H, W, 3) uint8 RGB image, numpy or torch, or a float torch (3, H, W) image in
+            [0, 1] (:func:`~plnet_plugin.priors.superpixels.as_rgb_uint8`).
         min_length_ratio: keep segments longer than this fraction of the image diagonal.
             Default 0.1 (paper).
         distance: pixels strictly closer than this to a (finite) segment belong to it.
@@ -235,7 +236,7 @@ def extract_lines(
         >>> segments.shape, np.unique(labels).tolist()
         ((1, 4), [0, 1])
     """
-    rgb = _check_rgb(rgb_uint8)
+    rgb = as_rgb_uint8(rgb_uint8)
     if not (math.isfinite(distance) and distance > 0):
         raise ValueError(f"distance must be a positive finite number, got {distance}")
     segments = detect_segments(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), min_length_ratio, scale, refine)

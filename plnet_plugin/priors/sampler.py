@@ -16,16 +16,9 @@ from plnet_plugin.priors.cache import (
     read_rgb,
     write_label_png,
 )
+from plnet_plugin.priors.superpixels import as_rgb_uint8, image_to_uint8
 from plnet_plugin.sampling import sample_keysets
 from plnet_plugin.validation import check_labels, check_tensor
-
-
-def image_to_uint8(image: torch.Tensor) -> np.ndarray:
-    """A float (3, H, W) image in [0, 1] -> (H, W, 3) uint8 RGB (rounded), for the extractors."""
-    check_tensor(image, "image", 3)
-    if image.shape[0] != 3:
-        raise ValueError(f"image must have shape (3, H, W), got {tuple(image.shape)}")
-    return (image.detach().clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).cpu().numpy()
 
 
 def resize_labels(labels: np.ndarray, height: int, width: int, crop_box=None) -> np.ndarray:
@@ -53,7 +46,8 @@ class PriorMaskSampler:
 
     Three uses:
 
-    - ``sampler.labels(rgb_uint8, image_path)`` for one image (numpy in, numpy out);
+    - ``sampler.labels(image, image_path)`` for one image: (H, W, 3) uint8 numpy or torch, or float
+      torch (3, H, W) in [0, 1] (numpy out);
     - ``sampler(sample)`` as a dataset's ``prepare`` callable: adds ``plane_labels`` and
       ``line_labels`` (int64 (H, W) tensors) to the sample dict, from ``sample["image_path"]``'s
       cache (cropped to ``sample["crop_box"]`` when present) or from ``sample["color"][0]``;
@@ -103,13 +97,16 @@ class PriorMaskSampler:
         self.prior_params = dict(prior_params)
 
     def labels(self, rgb_uint8: np.ndarray, image_path=None, crop_box=None) -> tuple[np.ndarray, np.ndarray]:
-        """Plane and line labels (H, W) int32 of one (H, W, 3) uint8 image, at its resolution.
+        """Plane and line labels (H, W) int32 of one image, at its resolution.
+
+        ``rgb_uint8`` is (H, W, 3) uint8 (numpy or torch) or a float torch (3, H, W) image in [0, 1].
 
         Cached maps belong to the stored image file; when ``rgb_uint8`` is a crop of it (e.g. NYU's
         16-px border), ``crop_box`` = (top, left, height, width) in the file's pixels crops them
         the same way before they are resized to the image.
         """
-        height, width = np.shape(rgb_uint8)[:2]
+        rgb_uint8 = as_rgb_uint8(rgb_uint8)
+        height, width = rgb_uint8.shape[:2]
         if image_path is not None and self.cache:
             cached = read_cached_priors(*prior_cache_paths(image_path))
             if cached is not None:
@@ -128,7 +125,7 @@ class PriorMaskSampler:
         if "color" not in sample:
             raise ValueError("sample must hold 'color' (F, 3, H, W) or (3, H, W) to extract priors from")
         target = sample["color"][0] if sample["color"].ndim == 4 else sample["color"]
-        plane, line = self.labels(image_to_uint8(target), sample.get("image_path"), sample.get("crop_box"))
+        plane, line = self.labels(image_to_uint8(target, "sample['color'][0]"), sample.get("image_path"), sample.get("crop_box"))
         sample["plane_labels"] = torch.from_numpy(plane.astype(np.int64))
         sample["line_labels"] = torch.from_numpy(line.astype(np.int64))
         return sample
@@ -144,7 +141,7 @@ class PriorMaskSampler:
         paths = list(image_paths) if image_paths is not None else [None] * images.shape[0]
         if len(paths) != images.shape[0]:
             raise ValueError(f"image_paths has {len(paths)} entries for {images.shape[0]} images")
-        pairs = [self.labels(image_to_uint8(image), path) for image, path in zip(images, paths)]
+        pairs = [self.labels(image_to_uint8(image, "images"), path) for image, path in zip(images, paths)]
         plane = torch.from_numpy(np.stack([p for p, _ in pairs]).astype(np.int64)).to(images.device)
         line = torch.from_numpy(np.stack([q for _, q in pairs]).astype(np.int64)).to(images.device)
         return plane, line

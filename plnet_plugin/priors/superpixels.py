@@ -22,6 +22,9 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import torch
+
+from plnet_plugin.validation import check_unit_range
 
 #: Image area (pixels) at which ``min_area`` is given: the paper's 384x288 training resolution.
 REFERENCE_AREA = 384 * 288
@@ -30,15 +33,41 @@ REFERENCE_AREA = 384 * 288
 DEFAULT_K = 125.0
 
 
-def _check_rgb(rgb_uint8: np.ndarray, name: str = "rgb_uint8") -> np.ndarray:
-    """Validate an (H, W, 3) uint8 image and return it as a C-contiguous array."""
-    if not isinstance(rgb_uint8, np.ndarray):
-        raise ValueError(f"{name} must be a numpy array of shape (H, W, 3) and dtype uint8, got {type(rgb_uint8).__name__}")  # noqa: TRY004 (house rule: bad input is a ValueError)
-    if rgb_uint8.dtype != np.uint8:
-        raise ValueError(f"{name} must have dtype uint8, got {rgb_uint8.dtype}")
-    if rgb_uint8.ndim != 3 or rgb_uint8.shape[2] != 3 or rgb_uint8.shape[0] < 2 or rgb_uint8.shape[1] < 2:
-        raise ValueError(f"{name} must have shape (H, W, 3) with H, W >= 2, got {tuple(rgb_uint8.shape)}")
-    return np.ascontiguousarray(rgb_uint8)
+def image_to_uint8(image: torch.Tensor, name: str = "image") -> np.ndarray:
+    """A float (3, H, W) image in [0, 1] -> (H, W, 3) uint8 RGB (rounded), for the extractors.
+
+    Raises ``ValueError`` for values outside [0, 1] (by more than half a grey level): a normalised
+    image, e.g. (x - 0.45) / 0.225, would give other priors without any error.
+    """
+    if not isinstance(image, torch.Tensor) or image.ndim != 3 or image.shape[0] != 3 or not image.is_floating_point():
+        shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
+        raise ValueError(f"{name} must be a float tensor of shape (3, H, W), got {shape}")
+    check_unit_range(image, name)
+    return (image.detach().clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).cpu().numpy()
+
+
+def as_rgb_uint8(image, name: str = "rgb_uint8") -> np.ndarray:
+    """The extractors' input as a C-contiguous (H, W, 3) uint8 RGB array.
+
+    Accepts a numpy or torch (H, W, 3) uint8 image, or a float torch (3, H, W) image in [0, 1]
+    (:func:`image_to_uint8`, which rejects normalised values).
+    """
+    if isinstance(image, torch.Tensor):
+        if image.is_floating_point():
+            return image_to_uint8(image, name)
+        if image.dtype != torch.uint8:
+            raise ValueError(f"{name} must be uint8 (H, W, 3) or float (3, H, W) in [0, 1], got dtype {image.dtype}")
+        image = image.detach().cpu().numpy()
+    if not isinstance(image, np.ndarray):
+        raise ValueError(  # noqa: TRY004 (house rule: bad input is a ValueError)
+            f"{name} must be a numpy array or torch tensor, (H, W, 3) uint8 or float (3, H, W) in [0, 1], "
+            f"got {type(image).__name__}"
+        )
+    if image.dtype != np.uint8:
+        raise ValueError(f"{name} must have dtype uint8 (or be a float torch (3, H, W) image in [0, 1]), got {image.dtype}")
+    if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] < 2 or image.shape[1] < 2:
+        raise ValueError(f"{name} must have shape (H, W, 3) with H, W >= 2, got {tuple(image.shape)}")
+    return np.ascontiguousarray(image)
 
 
 def relabel_by_area(segments: np.ndarray, min_pixels: float) -> np.ndarray:
@@ -77,7 +106,8 @@ def extract_superpixels(
     """Plane-prior label map: large Felzenszwalb superpixels of an RGB image.
 
     Args:
-        rgb_uint8: (H, W, 3) uint8 RGB image (channel order does not matter to the segmenter).
+        rgb_uint8: (H, W, 3) uint8 RGB image, numpy or torch (channel order does not matter to
+            the segmenter), or a float torch (3, H, W) image in [0, 1] (:func:`as_rgb_uint8`).
         k: OpenCV graph-segmentation threshold constant on 0..255 intensities. Default 125,
             calibrated to match the paper's scikit-image ``scale=100`` (module docstring).
         sigma: Gaussian pre-smoothing. Default 0.5 (paper).
@@ -96,7 +126,7 @@ def extract_superpixels(
         >>> np.unique(labels).tolist()          # columns are small regions of their own -> 0
         [0, 1, 2]
     """
-    rgb = _check_rgb(rgb_uint8)
+    rgb = as_rgb_uint8(rgb_uint8)
     if not k > 0:
         raise ValueError(f"k must be > 0, got {k}")
     if not sigma >= 0:
