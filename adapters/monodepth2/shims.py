@@ -5,6 +5,8 @@
 
 from __future__ import annotations
 
+from plnet_plugin.adapters.compat import shim_model_urls
+
 
 class _JitterParams(tuple):
     """torchvision's ``ColorJitter.get_params`` result that can also be called as a transform.
@@ -52,22 +54,6 @@ def _shim_color_jitter() -> bool:
     return True
 
 
-def _shim_model_urls() -> bool:
-    from torchvision.models import resnet
-
-    if hasattr(resnet, "model_urls"):
-        return False
-    weights = {
-        "resnet18": resnet.ResNet18_Weights,
-        "resnet34": resnet.ResNet34_Weights,
-        "resnet50": resnet.ResNet50_Weights,
-        "resnet101": resnet.ResNet101_Weights,
-        "resnet152": resnet.ResNet152_Weights,
-    }
-    resnet.model_urls = {name: enum.IMAGENET1K_V1.url for name, enum in weights.items()}
-    return True
-
-
 def _shim_iterator_next() -> bool:
     from torch.utils.data.dataloader import _BaseDataLoaderIter
 
@@ -81,7 +67,7 @@ def _shim_iterator_next() -> bool:
 SHIMS = {
     "PIL.Image.ANTIALIAS": _shim_antialias,
     "ColorJitter.get_params": _shim_color_jitter,
-    "torchvision.models.resnet.model_urls": _shim_model_urls,
+    "torchvision.models.resnet.model_urls": shim_model_urls,
     "DataLoader iterator .next()": _shim_iterator_next,
 }
 

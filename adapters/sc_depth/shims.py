@@ -13,7 +13,7 @@ import warnings
 
 import torch
 
-from plnet_plugin.adapters.monodepth2 import _shim_model_urls as shim_model_urls
+from plnet_plugin.adapters.compat import resnet_weights, shim_model_urls
 
 #: Lightning 1.x epoch-end hooks -> (the step whose outputs they received, the Lightning 2 hook)
 EPOCH_END_HOOKS = {
@@ -27,16 +27,7 @@ EPOCH_END_HOOKS = {
 
 def _resnet_builders() -> dict[str, str]:
     """URL of each torchvision ResNet ImageNet file -> the builder's name in torchvision.models."""
-    from torchvision.models import resnet
-
-    enums = {
-        "resnet18": resnet.ResNet18_Weights,
-        "resnet34": resnet.ResNet34_Weights,
-        "resnet50": resnet.ResNet50_Weights,
-        "resnet101": resnet.ResNet101_Weights,
-        "resnet152": resnet.ResNet152_Weights,
-    }
-    return {weights.url: name for name, enum in enums.items() for weights in enum}
+    return {weights.url: name for name, enum in resnet_weights().items() for weights in enum}
 
 
 def _offline_safe(load):
