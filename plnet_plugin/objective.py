@@ -36,7 +36,7 @@ from plnet_plugin.losses.line import line_consistency
 from plnet_plugin.losses.plane import plane_consistency
 from plnet_plugin.losses.smoothness import planar_smoothness
 from plnet_plugin.sampling import sample_keysets
-from plnet_plugin.validation import check_intrinsics, check_labels, check_tensor
+from plnet_plugin.validation import batch_labels, check_intrinsics, check_tensor
 
 
 @dataclass(frozen=True)
@@ -120,6 +120,10 @@ def _per_scale(value, name: str) -> dict[int, torch.Tensor]:
     raise ValueError(f"{name} must be a tensor or a dict {{scale: tensor}}, got {type(value).__name__}")
 
 
+#: keys of a PlanarHead output dict (:class:`~plnet_plugin.head.PlanarHead`); the priors read coeff and depth
+HEAD_KEYS = frozenset({"raw", "coeff", "normal", "disp", "depth"})
+
+
 def _outputs_by_key(outputs: Mapping) -> dict[str, dict[int, torch.Tensor]]:
     """Normalise the accepted ``outputs`` forms to {"coeff": {s: t}, "depth": {s: t}}."""
     if not isinstance(outputs, Mapping) or not outputs:
@@ -133,11 +137,11 @@ def _outputs_by_key(outputs: Mapping) -> dict[str, dict[int, torch.Tensor]]:
                 if key in head:
                     found[key][scale] = head[key]
         return found
-    unknown = set(outputs) - {"coeff", "depth"}
+    unknown = set(outputs) - HEAD_KEYS
     if unknown:
         raise ValueError(
-            f"outputs has unknown keys {sorted(map(str, unknown))}; expected {{scale: head dict}} or "
-            "keys 'coeff' and/or 'depth'"
+            f"outputs has unknown keys {sorted(map(str, unknown))}; expected {{scale: head dict}}, one head "
+            f"dict (scale 0, keys {sorted(HEAD_KEYS)}) or keys 'coeff' and/or 'depth'"
         )
     return {key: _per_scale(outputs[key], f"outputs[{key!r}]") if key in outputs else {} for key in ("coeff", "depth")}
 
@@ -166,19 +170,24 @@ class PLNetPriors(nn.Module):
             lines, on the CPU, ~0.1-0.5 s per image). False (default): missing labels are an error.
         warmup_steps: N of :func:`consistency_warmup`: the L_pc and L_lc weights rise linearly
             from 0 at step 0 to their value at step N (0, the paper's: full weight from the start).
+        seed: seed of the module's own point-set generator (see ``generator`` below); its state
+            travels with :meth:`get_rng_state` / :meth:`set_rng_state`, e.g. in checkpoints.
 
     ``forward(outputs, batch, generator=None, step=0)``:
 
-    - ``outputs``: either ``{scale: head dict}`` as returned by
-      :func:`~plnet_plugin.head.wrap_depth_net` (a head dict holds ``"coeff"`` (B, 3, h, w) and
-      ``"depth"`` (B, 1, h, w)), or a dict with keys ``"coeff"`` and/or ``"depth"``, each a tensor
-      (scale 0) or ``{scale: tensor}``. L_cos needs ``coeff``; L_pc, L_lc and L_ssp need ``depth``.
+    - ``outputs``: ``{scale: head dict}`` as returned by :func:`~plnet_plugin.head.wrap_depth_net`
+      (a head dict holds ``"coeff"`` (B, 3, h, w) and ``"depth"`` (B, 1, h, w)), one head dict
+      (scale 0: ``out[0]`` of that, or what :class:`~plnet_plugin.head.PlanarHead` returns; its
+      ``"raw"``, ``"normal"``, ``"disp"`` are ignored), or a dict with keys ``"coeff"`` and/or
+      ``"depth"``, each a tensor (scale 0) or ``{scale: tensor}``. L_cos needs ``coeff``; L_pc,
+      L_lc and L_ssp need ``depth``.
     - ``batch``: ``"K"`` float (B, 3, 3) intrinsics in pixels at the label maps' resolution (H, W),
       needed by L_pc, L_lc, L_ssp; ``"image"`` float (B, 3, H, W) target image in [0, 1], or
       ``{scale: image at that scale}``, needed by L_cos (a full-resolution image is resized with
       antialiasing to each scale); ``"plane_labels"`` (L_pc, L_ssp) and ``"line_labels"`` (L_lc),
-      integer (B, H, W), 0 = none. Other keys are ignored.
-    - ``generator``: ``torch.Generator`` on the labels' device for reproducible point sets.
+      integer (B, H, W) (or (H, W) for one image), 0 = none. Other keys are ignored.
+    - ``generator``: a ``torch.Generator`` on the labels' device for the point sets; None (default)
+      uses this module's own, seeded once with ``seed`` on first use. The global RNG is never used.
     - ``step``: optimiser steps completed before this one, for ``warmup_steps``.
 
     Returns:
@@ -213,6 +222,7 @@ class PLNetPriors(nn.Module):
         normalize: bool = True,
         extract_labels: bool = False,
         warmup_steps: int = 0,
+        seed: int = 0,
     ) -> None:
         super().__init__()
         if not isinstance(weights, PriorWeights):
@@ -231,6 +241,9 @@ class PLNetPriors(nn.Module):
         self.normalize = normalize
         self.extract_labels = extract_labels
         self.warmup_steps = int(warmup_steps)
+        self.seed = int(seed)
+        self._generator: torch.Generator | None = None
+        self._pending_rng_state: dict | None = None
         self._label_sampler = None
         self.ssp_loss = None
         if weights.ssp > 0:
@@ -257,6 +270,36 @@ class PLNetPriors(nn.Module):
             terms["total"] = reference.new_zeros(())
         return terms
 
+    def generator(self, device: torch.device | str) -> torch.Generator:
+        """The module's own point-set generator on ``device``, seeded with ``seed`` when first made.
+
+        A state given to :meth:`set_rng_state` is applied when the device type matches. Moving to
+        another device type starts a new generator there from ``seed``.
+        """
+        device = torch.device(device)
+        if self._generator is None or self._generator.device.type != device.type:
+            self._generator = torch.Generator(device).manual_seed(self.seed)
+            pending = self._pending_rng_state
+            if pending is not None and pending["device"] == device.type:
+                self._generator.set_state(pending["state"])
+                self._pending_rng_state = None
+        return self._generator
+
+    def get_rng_state(self) -> dict | None:
+        """``{"device": type, "state": uint8 tensor}`` of the own generator, or None before first use."""
+        if self._generator is None:
+            return self._pending_rng_state
+        return {"device": self._generator.device.type, "state": self._generator.get_state()}
+
+    def set_rng_state(self, state: dict | None) -> None:
+        """Continue the own generator from a :meth:`get_rng_state` result (None: keep ``seed``)."""
+        if state is None:
+            return
+        if set(state) != {"device", "state"}:
+            raise ValueError(f"state must be a get_rng_state() dict with 'device' and 'state', got keys {sorted(state)}")
+        self._pending_rng_state = {"device": str(state["device"]), "state": state["state"].cpu()}
+        self._generator = None
+
     def keysets(
         self,
         plane_labels: torch.Tensor | None,
@@ -269,8 +312,12 @@ class PLNetPriors(nn.Module):
 
         N_p tetrahedra on ``plane_labels`` and N_l triangles on ``line_labels`` (integer (B, H, W),
         a map given as None is skipped), drawn with
-        :func:`~plnet_plugin.sampling.sample_keysets` on the labels' device.
+        :func:`~plnet_plugin.sampling.sample_keysets` on the labels' device, from ``generator`` or
+        the module's own.
         """
+        if generator is None:
+            device = next((maps.device for maps in (plane_labels, line_labels) if maps is not None), "cpu")
+            generator = self.generator(device)
         return sample_keysets(
             plane_labels, line_labels, self.num_plane_sets, self.num_line_sets, generator, plane_index, line_index
         )
@@ -321,7 +368,9 @@ class PLNetPriors(nn.Module):
             values.append(self.smoothness(coeff[s], image, s))
         return torch.stack(values).mean()
 
-    def _labels(self, batch: Mapping, device: torch.device) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    def _labels(
+        self, batch: Mapping, device: torch.device, size: int
+    ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         if "plane_labels" not in batch and "line_labels" not in batch and self.extract_labels:
             if "image" not in batch or not isinstance(batch["image"], torch.Tensor):
                 raise ValueError("extract_labels needs batch['image'] as a full-resolution tensor (B, 3, H, W)")
@@ -334,8 +383,7 @@ class PLNetPriors(nn.Module):
         for key in ("plane_labels", "line_labels"):
             value = batch.get(key)
             if value is not None:
-                check_labels(value, f"batch[{key!r}]")
-                value = value.to(device)
+                value = batch_labels(value, size, device, f"batch[{key!r}]").to(device)
             labels.append(value)
         return labels[0], labels[1]
 
@@ -345,7 +393,7 @@ class PLNetPriors(nn.Module):
         if "K" not in batch:
             raise ValueError(f"{'/'.join(names)} need batch['K'], intrinsics (B, 3, 3) at the label maps' resolution")
         device = depth[self.scales[0]].device
-        plane_labels, line_labels = self._labels(batch, device)
+        plane_labels, line_labels = self._labels(batch, device, depth[self.scales[0]].shape[0])
         needs = {"pc": ("plane_labels", plane_labels), "lc": ("line_labels", line_labels), "ssp": ("plane_labels", plane_labels)}
         for name in names:
             key, value = needs[name]

@@ -185,6 +185,8 @@ def test_missing_outputs_raise_clear_errors():
     with pytest.raises(ValueError, match=r"needs outputs 'depth' at scales \[1\]"):
         PLNetPriors(PriorWeights(cos=0), scales=(0, 1))(outputs, make_batch())
     with pytest.raises(ValueError, match="unknown keys"):
+        PLNetPriors()({"disparity": outputs[0]["disp"]}, make_batch())
+    with pytest.raises(ValueError, match="cos needs outputs 'coeff'"):   # a head dict's disp alone: no coeff
         PLNetPriors()({"disp": outputs[0]["disp"]}, make_batch())
     with pytest.raises(ValueError, match="integer"):
         batch = make_batch()

@@ -42,6 +42,7 @@ def no_downloads(monkeypatch, tmp_path):
         warnings.filterwarnings("ignore", "cannot download the ImageNet weights")
         warnings.filterwarnings("ignore", ".*does not have many workers.*")
         warnings.filterwarnings("ignore", ".*GPU available but not used.*")
+        warnings.filterwarnings("ignore", ".*`self.trainer` reference is not registered.*")
         yield
 
 
@@ -117,10 +118,12 @@ def test_lightning2_runs_validation_epoch_end_with_the_step_outputs(tmp_path):
     assert seen == [[0.0, 1.0, 2.0]]
 
 
-def test_csv_logger_takes_images_and_checkpoints_keep_the_options_namespace(tmp_path):
+def test_loggers_without_images_take_them_and_checkpoints_keep_the_options_namespace(tmp_path):
     logger = pl.loggers.CSVLogger(tmp_path)
     logger.experiment.add_images("val/img_depth_0", torch.rand(1, 3, 8, 8), 3)
     assert (Path(logger.experiment.log_dir) / "images" / "val_img_depth_0_000003.png").is_file()
+    no_logger = pl.LightningModule().logger                       # logger=False, or no trainer yet
+    assert not no_logger and no_logger.experiment.add_images("x", torch.rand(1, 3, 2, 2), 0) is None
     torch.save({"hyper_parameters": {"hparams": argparse.Namespace(lr=1e-4)}}, tmp_path / "c.ckpt")
     assert torch.load(tmp_path / "c.ckpt", weights_only=True)["hyper_parameters"]["hparams"].lr == 1e-4
 
@@ -155,3 +158,113 @@ def test_datamodule_sets_the_augmentation_epoch_through_the_sampler(data):
     assert dm.train_dataset.dataset.epoch == 3
     with pytest.raises(ValueError, match="VideosDataModule"):
         scd.DataModule(dataset=None)
+
+
+# --------------------------------------------------------------------------- with_priors
+
+
+def batch_of(dm: scd.DataModule) -> tuple:
+    dm.setup()
+    return next(iter(torch.utils.data.DataLoader(dm.train_dataset, batch_size=2)))
+
+
+def test_priors_add_plnet_terms_to_the_frameworks_loss_on_the_target_depth(data):
+    torch.manual_seed(0)
+    system = scd.with_priors(systems.SC_Depth, seed=4)(opts())
+    tgt, refs, K, extras = batch = batch_of(module(data))
+    loss = system.training_step(batch, 0)
+    framework = systems.SC_Depth.training_step(system, (tgt, refs, K), 0)    # same nets, same batch
+    image = tgt * 0.225 + 0.45
+    expected = pp.PLNetPriors(pp.PriorWeights(cos=0), seed=4)({"depth": system.depth_net(tgt)}, {"K": K, "image": image, **extras})
+    assert (loss - framework).item() == pytest.approx(expected["total"].item(), rel=1e-5)
+    assert expected["loss/pc"] > 0 and expected["loss/lc"] > 0
+
+
+def test_without_label_maps_the_priors_come_from_the_unnormalised_target(data):
+    torch.manual_seed(0)
+    system = scd.with_priors(systems.SC_Depth, seed=1)(opts())
+    tgt, refs, K, extras = batch_of(module(data, augment=False))
+    loss = system.training_step((tgt, refs, K), 0)                   # sc_depth_pl's own loader: no labels
+    framework = systems.SC_Depth.training_step(system, (tgt, refs, K), 0)
+    expected = pp.PLNetPriors(pp.PriorWeights(cos=0), seed=1)({"depth": system.depth_net(tgt)}, {"K": K, **extras})
+    assert (loss - framework).item() == pytest.approx(expected["total"].item(), rel=1e-5)
+
+
+@pytest.mark.parametrize("version", ["v1", "v2", "v3"])
+def test_each_version_trains_and_logs_the_three_terms_by_name(version, data, tmp_path):
+    cls = {"v1": systems.SC_Depth, "v2": systems.SC_DepthV2, "v3": systems.SC_DepthV3}[version]
+    pseudo = (lambda sample: sample["depth_gt"]) if version == "v3" else None
+    system = scd.with_priors(cls, method="plnet")(opts("--model_version", version))
+    run = trainer(tmp_path, max_steps=-1, max_epochs=1, limit_train_batches=2, logger=pl.loggers.CSVLogger(tmp_path))
+    run.fit(system, module(data, pseudo_depth=pseudo))
+    logged = set(run.logged_metrics)
+    assert {"train/plnet_cos", "train/plnet_pc", "train/plnet_lc", "train/total_loss"} <= logged
+    assert "val_loss" in logged                                      # validation_epoch_end ran (shim)
+    assert run.global_step == 2
+
+
+def test_plnet_puts_planar_head_on_the_decoder_and_checkpoints_load_for_prediction(data, tmp_path):
+    torch.manual_seed(0)
+    Plnet = scd.with_priors(systems.SC_Depth, method="plnet", seed=2)
+    system = Plnet(opts())
+    head = system.depth_net.planar.heads["0"]
+    assert head.conv[1].in_channels == 16
+    assert all(not p.requires_grad for p in system.depth_net.planar.net.decoder.dispconvs.parameters())
+    run = trainer(tmp_path, max_steps=1)
+    run.fit(system, module(data))
+    run.save_checkpoint(tmp_path / "plnet.ckpt")
+    state = system.plnet_priors.get_rng_state()
+    tgt, refs, K, _ = batch_of(module(data))
+    system.eval()
+    with torch.no_grad():
+        depth = system.predict_depth(tgt, K)
+        rays = pp.pixel_rays(K, H, W)
+        expected = system.depth_net.planar(tgt, rays)[0]["depth"]       # PlanarHead's depth from K
+    assert torch.allclose(depth, expected)
+    loaded = Plnet.load_from_checkpoint(tmp_path / "plnet.ckpt").eval()
+    with torch.no_grad():
+        assert torch.allclose(loaded.predict_depth(tgt, K), depth)
+    assert torch.equal(loaded.plnet_priors.get_rng_state()["state"], state["state"])
+    with pytest.raises(ValueError, match="method='plnet'"):
+        scd.with_priors(systems.SC_Depth).load_from_checkpoint(tmp_path / "plnet.ckpt")
+
+
+def test_priors_checkpoints_keep_the_frameworks_keys_and_plain_ones_start_plnet(data, tmp_path):
+    system = scd.with_priors(systems.SC_Depth)(opts())
+    run = trainer(tmp_path, max_steps=1)
+    run.fit(system, module(data))
+    run.save_checkpoint(tmp_path / "priors.ckpt")
+    plain = systems.SC_Depth.load_from_checkpoint(tmp_path / "priors.ckpt")   # strict: same keys
+    for key, value in plain.state_dict().items():
+        assert torch.equal(value, system.state_dict()[key])
+    run = trainer(tmp_path, max_steps=1)
+    run.fit(plain, module(data, labels=False))                     # sc_depth_pl's own class and batches
+    run.save_checkpoint(tmp_path / "plain.ckpt")
+    with pytest.warns(UserWarning, match="head starts untrained"):
+        planar = scd.with_priors(systems.SC_Depth, method="plnet").load_from_checkpoint(tmp_path / "plain.ckpt")
+    for key, value in plain.depth_net.state_dict().items():
+        assert torch.equal(value, planar.depth_net.planar.net.state_dict()[key])
+
+
+def test_the_consistency_warm_up_follows_the_global_step(data, tmp_path):
+    system = scd.with_priors(systems.SC_Depth, warmup=1)(opts())
+    logger = pl.loggers.CSVLogger(tmp_path)
+    trainer(tmp_path, logger=logger, val_check_interval=None).fit(system, module(data))
+    rows = [line.split(",") for line in (Path(logger.log_dir) / "metrics.csv").read_text().splitlines()]
+    column = rows[0].index("train/plnet_pc")
+    values = [float(row[column]) for row in rows[1:] if row[column]]
+    assert values[0] == 0.0 and values[1] > 0                      # factor 0 at step 0, 1 from step 1
+
+
+@pytest.mark.slow
+def test_ddp_with_two_cpu_processes_keeps_the_ranks_in_step(data, tmp_path):
+    script = Path(__file__).parent / "scd_standin" / "train_ddp.py"
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    done = subprocess.run([sys.executable, str(script), str(data), str(tmp_path)], env=env, capture_output=True,
+                          text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-4000:]
+    ranks = [torch.load(tmp_path / f"rank{r}.pt") for r in (0, 1)]
+    assert [r["world_size"] for r in ranks] == [2, 2]
+    assert len(ranks[0]["sums"]) == len(ranks[1]["sums"]) == 2
+    assert ranks[0]["sums"] != ranks[1]["sums"]                       # each rank trains on its own shard
+    assert torch.equal(ranks[0]["params"], ranks[1]["params"])        # gradients were averaged

@@ -77,3 +77,42 @@ def test_intrinsics_bound_net_gives_planar_depth_to_code_that_calls_net_img():
         bound(images)
     default = pp.IntrinsicsBoundNet(planar, intrinsics=K[0])
     assert torch.allclose(default(images[:1]), expected[:1])
+
+
+def one_image_step():
+    """The README's wrap snippet on one image: a single-scale head dict and one image's label maps."""
+    torch.manual_seed(0)
+    K = torch.tensor([[[40.0, 0, 31.5], [0, 40.0, 23.5], [0, 0, 1]]])
+    head = pp.PlanarHead(in_channels=4)
+    out = {0: head(torch.randn(1, 4, 48, 64), pp.pixel_rays(K, 48, 64))}
+    image = torch.from_numpy(two_walls()).permute(2, 0, 1).float()[None] / 255
+    plane, line = pp.PriorMaskSampler().labels(image[0])
+    batch = {"K": K, "image": image, "plane_labels": torch.from_numpy(plane), "line_labels": torch.from_numpy(line)}
+    return out, batch
+
+
+def test_priors_take_the_single_scale_head_dict_and_one_image_label_maps():
+    out, batch = one_image_step()
+    assert set(out[0]) == {"disp", "normal", "raw", "coeff", "depth"}
+    single = pp.PLNetPriors(seed=3)(out[0], batch)                  # out[0], (H, W) labels
+    batched = {**batch, "plane_labels": batch["plane_labels"][None], "line_labels": batch["line_labels"][None]}
+    reference = pp.PLNetPriors(seed=3)(out, batched)
+    assert sorted(single) == ["loss/cos", "loss/lc", "loss/pc", "total"]
+    for key in single:
+        assert single[key].item() == pytest.approx(reference[key].item())
+
+
+def test_priors_draw_from_their_own_seeded_generator_and_never_from_the_global_one():
+    out, batch = one_image_step()
+    torch.manual_seed(123)
+    before = torch.get_rng_state()
+    priors = pp.PLNetPriors(seed=5)
+    first, second = (priors(out, batch)["loss/pc"].item() for _ in range(2))
+    assert torch.equal(torch.get_rng_state(), before)
+    assert first != second                                           # the generator moves on
+    assert pp.PLNetPriors(seed=5)(out, batch)["loss/pc"].item() == first   # seeded once, reproducibly
+    state = priors.get_rng_state()
+    third = priors(out, batch)["loss/pc"].item()
+    restored = pp.PLNetPriors(seed=0)
+    restored.set_rng_state(state)
+    assert restored(out, batch)["loss/pc"].item() == third           # what a checkpoint restores

@@ -175,6 +175,42 @@ def _shim_csv_images() -> bool:
     return True
 
 
+def _ignore(*args, **kwargs) -> None:
+    return None
+
+
+class NullLogger:
+    """What ``LightningModule.logger`` returns without a logger: every call on it or on its
+    ``experiment`` does nothing, and it is falsy (``if self.logger:`` still reads "no logger")."""
+
+    def __bool__(self) -> bool:
+        return False
+
+    def __getattr__(self, name: str):
+        return self if name == "experiment" else _ignore
+
+
+NULL_LOGGER = NullLogger()
+
+
+def _shim_missing_logger() -> bool:
+    try:
+        from pytorch_lightning import LightningModule
+    except ImportError:
+        return False
+    current = LightningModule.logger
+    if getattr(current.fget, "_plnet_shim", False):
+        return False
+
+    def logger(self):
+        found = current.fget(self)
+        return NULL_LOGGER if found is None else found
+
+    logger._plnet_shim = True
+    LightningModule.logger = property(logger, doc=current.__doc__)
+    return True
+
+
 def _shim_namespace_checkpoints() -> bool:
     from torch.serialization import add_safe_globals, get_safe_globals
 
@@ -190,6 +226,7 @@ SHIMS = {
     "ImageNet weights offline": _shim_offline_weights,
     "Lightning 2 epoch-end hooks": _shim_epoch_end_hooks,
     "CSVLogger add_images": _shim_csv_images,
+    "LightningModule.logger without a logger": _shim_missing_logger,
     "argparse.Namespace in weights_only checkpoints": _shim_namespace_checkpoints,
 }
 
@@ -212,9 +249,11 @@ def apply_compat_shims() -> tuple[str, ...]:
       which refuses to train such a module) get them called from ``on_validation_epoch_end`` /
       ``on_test_epoch_end`` with the collected step outputs (:func:`adapt_epoch_end_hooks`); classes
       defined before the call are adapted too.
-    - logger fallback: Lightning's ``CSVLogger`` (the default logger when TensorBoard is not
-      installed) gains ``experiment.add_images`` / ``add_image``, which the checkout calls on
-      ``self.logger.experiment``; they write PNG grids to ``<log_dir>/images/``.
+    - logger fallback: the checkout calls ``self.logger.experiment.add_images`` (v1 and v3 in
+      validation, v2 every 100 training steps), which only TensorBoard's logger has. Lightning's
+      ``CSVLogger`` (the default when TensorBoard is not installed) gains ``add_images`` /
+      ``add_image``, writing PNG grids to ``<log_dir>/images/``; with ``logger=False``,
+      ``LightningModule.logger`` returns a falsy :class:`NullLogger` on which such calls do nothing.
     - ``argparse.Namespace`` is allowed in ``torch.load(weights_only=True)`` (the default since
       torch 2.6): the checkout saves its options namespace as the checkpoint's hyperparameters, so
       ``load_from_checkpoint`` in its ``test.py`` / ``inference.py`` fails without it.

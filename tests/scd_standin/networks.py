@@ -1,49 +1,37 @@
-"""DepthNet, PoseNet and RectifyNet with sc_depth_pl's module layout.
+"""DepthNet, PoseNet and RectifyNet with sc_depth_pl's module layout, on tiny encoders.
 
-``DepthNet`` = ResNet encoder + a decoder whose ``upconvs0`` / ``upconvs1`` ``ModuleList``\\ s run
-coarse to fine and whose ``dispconvs`` predict four scales (index 0 = finest); ``forward`` returns
-only the finest depth, ``1 / (10 sigmoid(x) + 0.01)``. Both encoders default to ImageNet weights.
+``DepthNet`` = encoder + a decoder whose ``upconvs0`` / ``upconvs1`` ``ModuleList``\\ s run coarse
+to fine and whose ``dispconvs`` predict four scales (index 0 = finest, 16 channels in as in
+sc_depth_pl); ``forward`` returns only the finest depth, ``1 / (10 sigmoid(x) + 0.01)``. The
+encoders are five-level conv pyramids (strides 2 to 32) instead of ImageNet ResNets; the shims for
+the ResNets' pretrained path are tested on torchvision directly.
 """
 
 from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-import torchvision.models as models
 from torch import nn
 
-CHANNELS_ENC = (64, 64, 128, 256, 512)
-CHANNELS_DEC = (16, 32, 64, 128, 256)
-
-
-def multi_image_resnet(num_input_images: int, pretrained: bool) -> models.ResNet:
-    """ResNet-18 taking ``num_input_images`` stacked RGB images; pretrained through ``model_urls``."""
-    net = models.resnet18()
-    net.conv1 = nn.Conv2d(3 * num_input_images, 64, kernel_size=7, stride=2, padding=3, bias=False)
-    if pretrained:
-        state = torch.hub.load_state_dict_from_url(models.resnet.model_urls["resnet18"])
-        state["conv1.weight"] = torch.cat([state["conv1.weight"]] * num_input_images, 1) / num_input_images
-        net.load_state_dict(state)
-    return net
+CHANNELS_ENC = (8, 8, 16, 32, 64)
+CHANNELS_DEC = (16, 16, 16, 32, 32)
 
 
 class ResnetEncoder(nn.Module):
-    def __init__(self, num_layers: int = 18, pretrained: bool = True, num_input_images: int = 1):
+    def __init__(self, num_input_images: int = 1):
         super().__init__()
-        if num_layers != 18:
-            raise ValueError("the stand-in has ResNet-18 only")
-        if num_input_images > 1:
-            self.encoder = multi_image_resnet(num_input_images, pretrained)
-        else:
-            self.encoder = models.resnet18(weights="IMAGENET1K_V1" if pretrained else None)
+        channels = (3 * num_input_images, *CHANNELS_ENC)
+        self.levels = nn.ModuleList(
+            nn.Sequential(nn.Conv2d(c_in, c_out, 3, stride=2, padding=1), nn.BatchNorm2d(c_out), nn.ReLU())
+            for c_in, c_out in zip(channels[:-1], channels[1:])
+        )
         self.num_ch_enc = CHANNELS_ENC
 
     def forward(self, x):
-        e = self.encoder
-        features = [e.relu(e.bn1(e.conv1(x)))]
-        features.append(e.layer1(e.maxpool(features[-1])))
-        for layer in (e.layer2, e.layer3, e.layer4):
-            features.append(layer(features[-1]))
+        features = []
+        for level in self.levels:
+            x = level(x)
+            features.append(x)
         return features
 
 
@@ -81,9 +69,11 @@ class DepthDecoder(nn.Module):
 
 
 class DepthNet(nn.Module):
-    def __init__(self, num_layers: int = 18, pretrained: bool = True):
+    def __init__(self, num_layers: int = 18):
         super().__init__()
-        self.encoder = ResnetEncoder(num_layers, pretrained, 1)
+        if num_layers != 18:
+            raise ValueError("the stand-in has one encoder size, sc_depth_pl's default resnet_layers=18")
+        self.encoder = ResnetEncoder(1)
         self.decoder = DepthDecoder(self.encoder.num_ch_enc)
 
     def forward(self, x):
@@ -95,11 +85,8 @@ class _PairDecoder(nn.Module):
 
     def __init__(self, dof: int):
         super().__init__()
-        self.squeeze = nn.Conv2d(CHANNELS_ENC[-1], 256, 1)
-        self.convs = nn.Sequential(
-            nn.ReLU(), nn.Conv2d(256, 256, 3, 1, 1), nn.ReLU(), nn.Conv2d(256, 256, 3, 1, 1), nn.ReLU(),
-            nn.Conv2d(256, dof, 1),
-        )
+        self.squeeze = nn.Conv2d(CHANNELS_ENC[-1], 32, 1)
+        self.convs = nn.Sequential(nn.ReLU(), nn.Conv2d(32, 32, 3, 1, 1), nn.ReLU(), nn.Conv2d(32, dof, 1))
         self.dof = dof
 
     def forward(self, features):
@@ -107,9 +94,9 @@ class _PairDecoder(nn.Module):
 
 
 class PoseNet(nn.Module):
-    def __init__(self, num_layers: int = 18, pretrained: bool = True):
+    def __init__(self):
         super().__init__()
-        self.encoder = ResnetEncoder(num_layers, pretrained, 2)
+        self.encoder = ResnetEncoder(2)
         self.decoder = _PairDecoder(6)
 
     def forward(self, img1, img2):
@@ -119,6 +106,6 @@ class PoseNet(nn.Module):
 class RectifyNet(PoseNet):
     """SC-DepthV2's auto-rectify network: a rotation (3 parameters) between two images."""
 
-    def __init__(self, num_layers: int = 18, pretrained: bool = True):
-        super().__init__(num_layers, pretrained)
+    def __init__(self):
+        super().__init__()
         self.decoder = _PairDecoder(3)
