@@ -8,8 +8,9 @@ import pytorch_lightning as pl
 import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
-from plnet_plugin.adapters.readers import build_datasets
 from plnet_plugin.data.augment import AugmentConfig
+from plnet_plugin.data.options import ClipOptions
+from plnet_plugin.data.registry import training_reader
 
 #: sc_depth_pl's ``val_mode`` values
 VAL_MODES = ("depth", "photo")
@@ -105,7 +106,7 @@ class DataModule(pl.LightningDataModule):
 
     Args:
         dataset: ``"synthetic"``, ``"nyu"`` or ``"folder"`` (this package's readers of ``data``,
-            :func:`~plnet_plugin.adapters.readers.build_datasets`), or a ``(train, val)`` pair of
+            :data:`~plnet_plugin.data.registry.TRAINING_READERS`), or a ``(train, val)`` pair of
             datasets returning this package's sample dicts. To keep sc_depth_pl's own loader, use
             its ``VideosDataModule``: :func:`~plnet_plugin.adapters.sc_depth.with_priors` then
             extracts the label maps every step.
@@ -192,14 +193,24 @@ class DataModule(pl.LightningDataModule):
             steps.append(_PseudoDepth(self.pseudo_depth))
         return _Prepare(steps) if steps else None
 
+    def _named_datasets(self) -> tuple[Dataset, Dataset]:
+        """The augmented train and plain val readers of a named dataset."""
+        entry = training_reader(self.dataset)
+        if self.data is None:
+            raise ValueError(f"dataset={self.dataset!r} needs data=, the dataset folder")
+        train_split, val_split = self.splits if self.splits is not None else entry.splits
+        options = ClipOptions(
+            height=self.height, width=self.width, frames=self.frames, frame_step=self.frame_step,
+            prepare=self._prepare(), seed=self.seed,
+        )
+        cls = entry.reader()
+        return cls(self.data, train_split, options=options, augment=self.augment), cls(self.data, val_split, options=options)
+
     def setup(self, stage: str | None = None) -> None:
         if self.train_dataset is not None:
             return
         if isinstance(self.dataset, str):
-            train, val = build_datasets(
-                self.dataset, self.data, self.height, self.width, self.frames, self._prepare(),
-                self.frame_step, self.splits, self.seed, self.augment,
-            )
+            train, val = self._named_datasets()
         else:
             train, val = self.dataset
         pseudo = self.pseudo_depth is not None
