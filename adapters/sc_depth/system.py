@@ -138,8 +138,6 @@ def with_priors(
     planar = method == "plnet"
 
     class WithPriors(cls):
-        plnet_method = method
-
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
             if not isinstance(getattr(self, "depth_net", None), nn.Module):
