@@ -118,14 +118,26 @@ def test_lightning2_runs_validation_epoch_end_with_the_step_outputs(tmp_path):
     assert seen == [[0.0, 1.0, 2.0]]
 
 
-def test_loggers_without_images_take_them_and_checkpoints_keep_the_options_namespace(tmp_path):
+def test_loggers_without_images_take_them(tmp_path):
     logger = pl.loggers.CSVLogger(tmp_path)
     logger.experiment.add_images("val/img_depth_0", torch.rand(1, 3, 8, 8), 3)
     assert (Path(logger.experiment.log_dir) / "images" / "val_img_depth_0_000003.png").is_file()
     no_logger = pl.LightningModule().logger                       # logger=False, or no trainer yet
     assert not no_logger and no_logger.experiment.add_images("x", torch.rand(1, 3, 2, 2), 0) is None
-    torch.save({"hyper_parameters": {"hparams": argparse.Namespace(lr=1e-4)}}, tmp_path / "c.ckpt")
-    assert torch.load(tmp_path / "c.ckpt", weights_only=True)["hyper_parameters"]["hparams"].lr == 1e-4
+
+
+def test_lightning_loads_checkpoints_with_the_options_namespace_and_torch_load_still_refuses_it(tmp_path):
+    class WithOptions(pl.LightningModule):
+        def __init__(self, hparams):
+            super().__init__()
+            self.save_hyperparameters()
+            self.layer = torch.nn.Linear(1, 1)
+
+    torch.save({"state_dict": WithOptions(argparse.Namespace(lr=1e-4)).state_dict(), "pytorch-lightning_version": pl.__version__,
+                "hyper_parameters": {"hparams": argparse.Namespace(lr=1e-4)}}, tmp_path / "c.ckpt")
+    assert WithOptions.load_from_checkpoint(tmp_path / "c.ckpt").hparams.hparams.lr == 1e-4
+    with pytest.raises(Exception, match="argparse.Namespace"):   # the shim is scoped to Lightning's loads
+        torch.load(tmp_path / "c.ckpt", weights_only=True)
 
 
 # --------------------------------------------------------------------------- data

@@ -211,12 +211,25 @@ def _shim_missing_logger() -> bool:
     return True
 
 
-def _shim_namespace_checkpoints() -> bool:
-    from torch.serialization import add_safe_globals, get_safe_globals
+def _allowing_namespace(load):
+    def pl_load(*args, **kwargs):
+        with torch.serialization.safe_globals([argparse.Namespace]):
+            return load(*args, **kwargs)
 
-    if argparse.Namespace in get_safe_globals():
+    pl_load._plnet_shim = True
+    return pl_load
+
+
+def _shim_namespace_checkpoints() -> bool:
+    try:
+        import lightning_fabric.plugins.io.torch_io as torch_io
+        import pytorch_lightning.core.saving as saving
+    except ImportError:
         return False
-    add_safe_globals([argparse.Namespace])
+    if getattr(saving.pl_load, "_plnet_shim", False):
+        return False
+    saving.pl_load = _allowing_namespace(saving.pl_load)          # LightningModule.load_from_checkpoint
+    torch_io.pl_load = _allowing_namespace(torch_io.pl_load)      # Trainer.fit(ckpt_path=...)
     return True
 
 
@@ -227,7 +240,7 @@ SHIMS = {
     "Lightning 2 epoch-end hooks": _shim_epoch_end_hooks,
     "CSVLogger add_images": _shim_csv_images,
     "LightningModule.logger without a logger": _shim_missing_logger,
-    "argparse.Namespace in weights_only checkpoints": _shim_namespace_checkpoints,
+    "argparse.Namespace in Lightning checkpoints": _shim_namespace_checkpoints,
 }
 
 
@@ -254,9 +267,12 @@ def apply_compat_shims() -> tuple[str, ...]:
       ``CSVLogger`` (the default when TensorBoard is not installed) gains ``add_images`` /
       ``add_image``, writing PNG grids to ``<log_dir>/images/``; with ``logger=False``,
       ``LightningModule.logger`` returns a falsy :class:`NullLogger` on which such calls do nothing.
-    - ``argparse.Namespace`` is allowed in ``torch.load(weights_only=True)`` (the default since
-      torch 2.6): the checkout saves its options namespace as the checkpoint's hyperparameters, so
-      ``load_from_checkpoint`` in its ``test.py`` / ``inference.py`` fails without it.
+    - ``argparse.Namespace`` in Lightning checkpoints: the checkout saves its options namespace as
+      the hyperparameters, which ``torch.load(weights_only=True)`` (the default since torch 2.6)
+      refuses, so ``load_from_checkpoint`` (its ``test.py``, ``inference.py``) and resuming failed.
+      Lightning's checkpoint loads (``LightningModule.load_from_checkpoint``,
+      ``Trainer.fit(ckpt_path=...)``) now run with ``argparse.Namespace`` allowed, through
+      ``torch.serialization.safe_globals``; other ``torch.load`` calls are untouched.
 
     Returns:
         The names of the shims applied by this call (empty when nothing was missing).
