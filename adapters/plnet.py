@@ -9,8 +9,10 @@ hook                           what PLNet does there
 =============================  ==============================================================
 ``plnet_prepare_sample``       prior labels (superpixels -> ``plane_labels``, LSD lines ->
                                ``line_labels``) from the on-disk cache of ``plnet priors``
-                               (cropped/resized like the image) or computed on the fly on the
-                               sample, when ``w_pc > 0`` or ``w_lc > 0``; before augmentation, so
+                               (cropped/resized like the image; beside the images, or
+                               under ``--prior-cache-dir`` for ``plnet priors --out``) or
+                               computed on the fly on the sample, when ``w_pc > 0`` or
+                               ``w_lc > 0``; before augmentation, so
                                flips move them with the image. Labels computed here are not
                                written to the cache: they belong to the cropped, resized sample,
                                the cache to the stored file.
@@ -56,14 +58,9 @@ def prior_sampler(config):
     """The (per-process, memoised) read-only ``PriorMaskSampler`` of a config."""
     from plnet_plugin.priors.sampler import PriorMaskSampler
 
-    key = (config.num_plane_sets, config.num_line_sets, config.prior_cache)
+    key = (config.prior_cache, config.prior_cache_dir)
     if key not in _samplers:
-        _samplers[key] = PriorMaskSampler(
-            num_plane_sets=config.num_plane_sets,
-            num_line_sets=config.num_line_sets,
-            cache=config.prior_cache,
-            write_cache=False,
-        )
+        _samplers[key] = PriorMaskSampler(cache=config.prior_cache, write_cache=False, cache_dir=config.prior_cache_dir)
     return _samplers[key]
 
 

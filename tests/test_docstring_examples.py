@@ -18,6 +18,7 @@ MODULES = [
     "plnet_plugin.priors.superpixels",
     "plnet_plugin.priors.lines",
     "plnet_plugin.priors.cache",
+    "plnet_plugin.priors.layout",
     "plnet_plugin.metrics",
     "plnet_plugin.metrics.depth",
     "plnet_plugin.metrics.structure",

@@ -72,6 +72,55 @@ def test_evaluate_model_equals_direct_metric_calls():
     assert example["pred"].shape == (120, 160) and np.isfinite(example["plane_dev_exact"]).any()
 
 
+def test_clip_instances_scores_only_the_pixels_inside_the_eval_mask():
+    sample, rays = plane_sample()
+    sample["line_gt"][60, :] = 1   # the bent row now runs 5 px past the mask's border at each end
+    whole = evaluate_model(ConstantDepth(), [sample], protocol=EvalProtocol("e", structure_labels=("exact",)),
+                           progress=False)
+    clipped = evaluate_model(ConstantDepth(), [sample], progress=False,
+                             protocol=EvalProtocol("e", structure_labels=("exact",), clip_instances=True))
+    assert clipped["clip_instances"] and not whole["clip_instances"]
+    pred, mask = torch.full((120, 160), 1.7), sample["eval_mask"][0]
+    for key, kind, labels in (("flatness", "plane", "plane_gt"), ("straightness", "line", "line_gt")):
+        expected = metrics.structure_metrics(pred, sample["depth_gt"][0], rays, sample[labels], kind=kind, mask=mask,
+                                             instance_mask=mask)
+        for name in ("avg_dev", "max_dev", "ratio", "gt_avg_dev_all"):
+            assert clipped[key]["exact"][name] == pytest.approx(expected[name], rel=1e-6, abs=1e-12)
+    # clipping the bent row's ends changes its GT deviations
+    bent = [whole["straightness"]["exact"]["gt_avg_dev_all"], clipped["straightness"]["exact"]["gt_avg_dev_all"]]
+    assert bent[0] > 0 and bent[1] != pytest.approx(bent[0], rel=1e-3)
+
+
+class RecordingDepth(ConstantDepth):
+    """ConstantDepth that keeps the images it was given."""
+
+    def forward(self, image, K):
+        self.seen = image.clone()
+        return super().forward(image, K)
+
+
+def test_official_protocols_feed_the_network_a_lanczos_resized_8_bit_image():
+    from PIL import Image
+
+    from plnet_plugin.evaluation import PROTOCOLS, predict_depth
+
+    assert PROTOCOLS["nyu"].input_resize == PROTOCOLS["nyu-p2net"].input_resize == "lanczos"
+    assert PROTOCOLS["scannet"].input_resize == "lanczos" and PROTOCOLS["synthetic"].input_resize == "bilinear"
+    rgb = np.random.default_rng(0).integers(0, 256, (120, 160, 3), dtype=np.uint8)
+    rgb[:, 80:] = 255   # a sharp edge: LANCZOS rings next to it, an antialiased bilinear filter does not
+    image = torch.from_numpy(rgb).permute(2, 0, 1).float()[None] / 255
+    K = torch.tensor([[150.0, 0, 79.5], [0, 150.0, 59.5], [0, 0, 1]])
+    model = RecordingDepth()
+    predict_depth(model, image, K, resize="lanczos")
+    reference = np.asarray(Image.fromarray(rgb).resize((NET_W, NET_H), Image.LANCZOS)).astype(np.float32) / 255
+    torch.testing.assert_close(model.seen[0].permute(1, 2, 0), torch.from_numpy(reference), rtol=0, atol=1e-7)
+    lanczos = model.seen.clone()
+    predict_depth(model, image, K)   # bilinear by default
+    assert 0.003 < (model.seen - lanczos).abs().max() < 0.5
+    with pytest.raises(ValueError, match="resize"):
+        predict_depth(model, image, K, resize="cubic")
+
+
 def test_constant_scene_is_scored_perfect_after_median_scaling():
     sample, _ = plane_sample(tilt=0.0)
     sample["depth_gt"][:] = 2.5

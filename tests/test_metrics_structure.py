@@ -171,7 +171,7 @@ def test_median_scaling_makes_deviation_scale_invariant():
     assert unscaled["ratio"] == pytest.approx(ref["gt_ratio"], rel=1e-9)
 
 
-def test_invalid_gt_pixels_and_mask_are_excluded():
+def test_invalid_gt_pixels_and_the_instance_mask_are_excluded():
     rays = grid_rays(8, 8)
     gt = torch.full((8, 8), 2.0, dtype=torch.float64)
     pred = gt.clone()
@@ -182,8 +182,64 @@ def test_invalid_gt_pixels_and_mask_are_excluded():
     assert metrics.structure_metrics(pred, gt_hole, rays, labels)["avg_dev"] < 1e-12
     mask = torch.ones(8, 8, dtype=torch.bool)
     mask[3, 3] = False
-    assert metrics.structure_metrics(pred, gt, rays, labels, mask=mask)["avg_dev"] < 1e-12
+    assert metrics.structure_metrics(pred, gt, rays, labels, instance_mask=mask)["avg_dev"] < 1e-12
+    assert metrics.structure_metrics(pred, gt, rays, labels, mask=mask)["avg_dev"] > 0.1   # mask: median only
     assert metrics.structure_metrics(pred, gt, rays, labels)["avg_dev"] > 0.1
+
+
+def _tls_plane_deviations(points: np.ndarray) -> np.ndarray:
+    """|(X - mean) . e3| of an (N, 3) point set, by an SVD of the centred points (not eigh)."""
+    centred = points - points.mean(0)
+    return np.abs(centred @ np.linalg.svd(centred, full_matrices=False)[2][2])
+
+
+def crop_case():
+    """One tilted GT plane over a 12x16 image; a centre 'crop' (rows 2:10, cols 3:13) where the
+    prediction is the GT halved, and a 0.3 m bump outside the crop, on the instance's border."""
+    rays = grid_rays(12, 16)
+    normal = torch.tensor([0.1, -0.2, -1.0], dtype=torch.float64)
+    gt = 3.0 / -(normal[:, None, None] * rays).sum(0)
+    crop = torch.zeros(12, 16, dtype=torch.bool)
+    crop[2:10, 3:13] = True
+    pred = gt / 2
+    pred[:, :3] += 0.15   # outside the crop: 0.3 m after the x2 median scaling
+    return pred, gt, rays, torch.ones(12, 16, dtype=torch.long), crop
+
+
+def test_official_protocol_uses_the_crop_for_the_median_and_scores_the_whole_instance():
+    pred, gt, rays, labels, crop = crop_case()
+    stats = structure_statistics(pred, gt, rays, labels, "plane", mask=crop, max_gt_deviation=1.0)
+    assert stats["scale_ratio"].item() == pytest.approx(2.0, rel=1e-12)   # median inside the crop only
+    assert stats["num_points"].item() == 12 * 16                            # every pixel of the instance
+    points = (2.0 * pred * rays).reshape(3, -1).T.numpy()
+    expected = _tls_plane_deviations(points)
+    assert stats["dev_sum"].item() / stats["num_points"].item() == pytest.approx(expected.mean(), rel=1e-9)
+    assert stats["max_dev_sum"].item() == pytest.approx(expected.max(), rel=1e-9) and expected.mean() > 0.01
+
+
+def test_clipped_instances_keep_only_the_pixels_inside_the_crop():
+    pred, gt, rays, labels, crop = crop_case()
+    stats = structure_statistics(pred, gt, rays, labels, "plane", mask=crop, instance_mask=crop, max_gt_deviation=1.0)
+    assert stats["scale_ratio"].item() == pytest.approx(2.0, rel=1e-12)
+    assert stats["num_points"].item() == 8 * 10
+    assert stats["dev_sum"].item() < 1e-9   # inside the crop the scaled prediction is the GT plane
+
+
+def test_median_ratio_uses_the_depth_metrics_valid_range():
+    """Ground truth beyond max_depth (or below min_depth) does not enter the median, in either metric."""
+    rays = grid_rays(4, 4)
+    gt = torch.full((4, 4), 2.0, dtype=torch.float64)
+    gt[:2] = 12.0   # eight far pixels: beyond the 10 m range
+    gt[2, :2] = 0.005   # two near pixels: below 0.01 m; six pixels at 2 m remain
+    pred = torch.ones(4, 4, dtype=torch.float64)
+    labels = torch.ones(4, 4, dtype=torch.long)
+    stats = structure_statistics(pred, gt, rays, labels)
+    depth = metrics.depth_errors_per_image(pred, gt)
+    assert stats["scale_ratio"].item() == 2.0 == depth["scale_ratio"].item()
+    assert structure_statistics(pred, gt, rays, labels, max_depth=20.0)["scale_ratio"].item() == 12.0   # 6 x 2, 8 x 12
+    everything = structure_statistics(pred, gt, rays, labels, min_depth=0.001, max_depth=20.0)["scale_ratio"].item()
+    assert everything == 7.0   # all 16 pixels: the middle two are 2 and 12
+    assert structure_statistics(pred, gt, rays, labels, mask=gt < 5)["scale_ratio"].item() == 2.0
 
 
 def test_accumulator_pools_pixels_and_averages_instances_over_images():

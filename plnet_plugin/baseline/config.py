@@ -112,6 +112,8 @@ class TrainConfig:
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
     prior_cache: bool = _opt(True, "read the prior label maps cached by plnet priors (missing ones are computed, "
                                 "never written)")
+    prior_cache_dir: str | None = _opt(None, "DIR of plnet priors DATA --out DIR, read for the images under DATA "
+                                             "(default: the cache beside the images)")
     # optimisation
     batch_size: int | None = _opt(None, "images per step (per process under DDP)")
     lr: float = _opt(1e-4, "Adam learning rate")

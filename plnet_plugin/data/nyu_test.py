@@ -36,7 +36,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from plnet_plugin.data.images import read_png16, read_rgb
+from plnet_plugin.data.images import read_png16, read_rgb, uint8_to_image
 from plnet_plugin.data.nyu_train import NYU_BORDER, NYU_INTRINSICS, NYU_SIZE
 
 __all__ = ["EIGEN_CROP", "NYU_TEST_PROTOCOLS", "NYUDepthV2Mat", "NYUDepthV2Test", "NYUTestProtocol", "read_test_indices"]
@@ -91,12 +91,13 @@ def _make_sample(rgb: np.ndarray, depth_m: np.ndarray, protocol: NYUTestProtocol
     K = NYU_INTRINSICS.copy()
     K[0, 2] -= left
     K[1, 2] -= top
-    color = torch.from_numpy(np.ascontiguousarray(rgb[top:bottom, left:right])).permute(2, 0, 1).float() / 255.0
+    color = uint8_to_image(rgb[top:bottom, left:right])
     return {
         "color": color[None],
         "K": torch.from_numpy(K).float(),
         "depth_gt": torch.from_numpy(np.ascontiguousarray(depth_m[top:bottom, left:right], dtype=np.float32))[None],
         "eval_mask": torch.from_numpy(np.ascontiguousarray(mask[top:bottom, left:right]))[None],
+        "crop_box": torch.tensor((top, left, bottom - top, right - left), dtype=torch.int64),
     }
 
 

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from plnet_plugin.data.images import read_png16, read_rgb
+from plnet_plugin.data.images import read_png16, read_rgb, uint8_to_image
 from plnet_plugin.geometry import scale_intrinsics
 
 __all__ = ["SCANNET_DEPTH_RANGE", "SCANNET_INTRINSICS", "SCANNET_SIZE", "ScanNetDepthTest", "ScanNetPoseTest"]
@@ -46,7 +46,7 @@ _COLOR = re.compile(r"^(?P<scene>.+)_color_(?P<idx>\d+)\.(?:jpg|jpeg|png)$", re.
 
 
 def _image_tensor(rgb: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
+    return uint8_to_image(rgb)
 
 
 def _scaled_K(K: np.ndarray, size: tuple[int, int], height: int, width: int) -> torch.Tensor:

@@ -49,7 +49,7 @@ import torch
 from torch.utils.data import Dataset, default_collate
 
 from plnet_plugin.data.augment import AugmentConfig, SampleAugmentation, augmentation_generator
-from plnet_plugin.data.images import read_png16, read_rgb
+from plnet_plugin.data.images import read_png16, read_rgb, uint8_to_image
 from plnet_plugin.data.options import ClipOptions, frame_offsets
 from plnet_plugin.geometry import scale_intrinsics
 
@@ -333,7 +333,7 @@ class FrameSequenceDataset(Dataset):
             K = _CropResize(scene.intrinsics_size, 0, stored).intrinsics(K)
         color = np.stack([geometry.image(image, nearest=False) for image in rgb])
         sample: dict = {
-            "color": torch.from_numpy(color).permute(0, 3, 1, 2).float().div_(255.0),
+            "color": uint8_to_image(color),
             "K": geometry.intrinsics(K).float(),
             "offsets": torch.tensor(self.offsets, dtype=torch.int64),
             "crop_box": torch.tensor((self.border, self.border, *geometry.cropped), dtype=torch.int64),

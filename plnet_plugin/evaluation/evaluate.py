@@ -33,7 +33,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-images", type=int, default=None, help="evaluate the first N images (pose: pairs) only")
     parser.add_argument("--figures", type=int, default=4, help="images with figures (default 4)")
     parser.add_argument("--prior-cache", default=None, help="folder caching pseudo prior labels (default OUT/priors)")
+    parser.add_argument("--prior-cache-dir", default=None, metavar="DIR",
+                        help="DIR of plnet priors DATA --out DIR: read the test images' label maps there (the cache "
+                             "beside the images is read without it)")
     parser.add_argument("--no-structure", action="store_true", help="depth metrics only")
+    parser.add_argument("--clip-instances", action="store_true",
+                        help="score only the plane/line pixels inside the evaluation mask (the Eigen crop on NYU); "
+                             "default: whole instances, the mask selects the median-scaling pixels only (official)")
     parser.add_argument("--num-workers", type=int, default=0)
     parser.add_argument("--no-progress", action="store_true")
 
@@ -65,10 +71,12 @@ def main(args: argparse.Namespace) -> int:
     protocol = PROTOCOLS[protocol_name]
     if args.no_structure:
         protocol = replace(protocol, structure_labels=())
+    if args.clip_instances:
+        protocol = replace(protocol, clip_instances=True)
     out = Path(args.out)
     results = evaluate_model(
         model, dataset, args.device, protocol, args.max_images, not args.no_progress, args.num_workers,
-        args.prior_cache or out / "priors", args.figures,
+        args.prior_cache or out / "priors", args.figures, args.prior_cache_dir,
     )
     name = Path(args.checkpoint).resolve().parent.parent.name or "ours"
     extra = {"checkpoint": str(args.checkpoint), "data": str(args.data), "protocol_config": asdict(protocol),

@@ -1,7 +1,8 @@
 """The instance sources of flatness and straightness.
 
-- ``"pseudo"``: superpixels and LSD lines of the test image itself (the paper's protocol,
-  :func:`plnet_plugin.priors.cache.compute_priors` with its defaults), optionally cached on disk
+- ``"pseudo"``: superpixels and LSD lines of the test image (the paper's protocol,
+  :func:`plnet_plugin.priors.cache.compute_priors` with its defaults), from the ``plnet priors``
+  cache of the image file when there is one, else computed and optionally cached on disk
   (:func:`pseudo_labels`);
 - ``"exact"``: the ground-truth plane ids and rasterised line segments of the synthetic data, the
   latter restricted to the pixels whose ground-truth point lies on the 3-D segment
@@ -17,21 +18,29 @@ import numpy as np
 import torch
 
 
-def pseudo_labels(rgb_uint8: np.ndarray, name: str, cache: Path | None) -> tuple[np.ndarray, np.ndarray]:
-    """The superpixel and line label maps of an image, read from / written to ``cache`` when given
-    (``<cache>/<name>_seg.png`` and ``<name>_line.png``)."""
-    from plnet_plugin.priors.cache import compute_priors, read_cached_priors, write_label_png
+def pseudo_labels(
+    rgb_uint8: np.ndarray, name: str, cache: Path | None, image_path=None, crop_box=None, file_cache=None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The superpixel and line label maps of a test image (H, W, 3) uint8, each (H, W) int32.
 
-    if cache is not None:
-        seg_path, line_path = cache / f"{name}_seg.png", cache / f"{name}_line.png"
-        cached = read_cached_priors(seg_path, line_path, rgb_uint8.shape[:2])
+    In this order: the ``plnet priors`` cache of the sample's stored image file (``image_path``;
+    beside it, or in the ``cache_dir`` of ``file_cache``, a
+    :class:`~plnet_plugin.priors.sampler.PriorMaskSampler`), cropped to ``crop_box`` and resized to
+    the image, as the reference evaluation crops the label PNGs of its preprocessing; else the maps
+    computed on the image itself, read from / written to ``cache`` when given
+    (``<cache>/<name>_seg.png`` and ``<name>_line.png``).
+    """
+    from plnet_plugin.priors.cache import cache_or_compute, compute_priors
+
+    if file_cache is not None:
+        cached = file_cache.cached_labels(image_path, *rgb_uint8.shape[:2], crop_box)
         if cached is not None:
             return cached
-    plane, line = compute_priors(rgb_uint8)
-    if cache is not None:
-        write_label_png(seg_path, plane)
-        write_label_png(line_path, line)
-    return plane, line
+    if cache is None:
+        return compute_priors(rgb_uint8)
+    maps = cache_or_compute(cache / f"{name}_seg.png", cache / f"{name}_line.png", rgb_uint8, rgb_uint8.shape[:2],
+                            write=True)
+    return maps.plane, maps.line
 
 
 def exact_line_support(

@@ -10,8 +10,10 @@ it). Per test sample (``color`` (1, 3, H, W) or (3, H, W), ``K`` (3, 3) at the c
    inverse depth, then scored with :func:`plnet_plugin.metrics.depth_metrics` (per-image median
    scaling, clamp to the protocol's range, inside ``eval_mask``);
 3. flatness and straightness (:func:`plnet_plugin.metrics.structure_statistics`) on the
-   ground-truth resolution, rays from K, inside ``eval_mask``, on the protocol's instance sources
-   (:mod:`plnet_plugin.evaluation.labels`).
+   ground-truth resolution, rays from K, on the protocol's instance sources
+   (:mod:`plnet_plugin.evaluation.labels`): the prediction is scaled by the median ratio of the
+   depth metrics' pixels (valid range, ``eval_mask``) and each instance is scored whole, or only
+   inside ``eval_mask`` with ``EvalProtocol.clip_instances``.
 
 The metrics are accumulated over the test set; the arrays of the first ``examples`` images are
 kept for figures.
@@ -28,12 +30,12 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import DataLoader, Subset
 
+from plnet_plugin.data.images import image_to_uint8
 from plnet_plugin.evaluation.inference import predict_depth
 from plnet_plugin.evaluation.labels import exact_line_support, pseudo_labels
 from plnet_plugin.evaluation.protocol import STRUCTURE_KINDS, EvalProtocol, resolve_protocol
 from plnet_plugin.geometry import pixel_rays, scale_intrinsics
 from plnet_plugin.metrics import DepthMetricAccumulator, StructureMetricAccumulator, structure_statistics
-from plnet_plugin.priors.sampler import image_to_uint8
 
 
 def _sample_name(sample: dict, position: int) -> str:
@@ -56,6 +58,7 @@ def evaluate_model(
     num_workers: int = 0,
     prior_cache: str | Path | None = None,
     examples: int = 0,
+    prior_cache_dir: str | Path | None = None,
 ) -> dict:
     """Evaluate a depth network on a test set (see the module docstring for the steps).
 
@@ -69,11 +72,13 @@ def evaluate_model(
         progress: tqdm progress bar.
         num_workers: DataLoader workers reading the samples.
         prior_cache: folder caching the pseudo prior label maps per image (computed once).
+        prior_cache_dir: the ``DIR`` of ``plnet priors DATA --out DIR`` for the test images; the
+            cache of ``plnet priors`` beside the images is read without it.
         examples: keep arrays of the first N images for figures (``results["examples"]``).
 
     Returns:
         ``{"protocol", "min_depth", "max_depth", "median_scaling", "max_gt_deviation",
-        "num_images", "depth": {...}, "flatness": {source: {...}}, "straightness": {source:
+        "clip_instances", "input_resize", "num_images", "depth": {...}, "flatness": {source: {...}}, "straightness": {source:
         {...}}, "per_image": [row, ...], "seconds": {...}, "examples": [...]}``; ``depth`` as
         :func:`plnet_plugin.metrics.depth_metrics`, the structure dicts as
         :func:`plnet_plugin.metrics.summarize_structure` pooled over the dataset.
@@ -84,6 +89,9 @@ def evaluate_model(
         if max_images < 1:
             raise ValueError(f"max_images must be >= 1 or None, got {max_images}")
         dataset = Subset(dataset, range(min(int(max_images), len(dataset))))
+    from plnet_plugin.priors.sampler import PriorMaskSampler
+
+    file_cache = PriorMaskSampler(cache_dir=prior_cache_dir)
     cache = Path(prior_cache) if prior_cache is not None else None
     if cache is not None:
         cache.mkdir(parents=True, exist_ok=True)
@@ -91,7 +99,8 @@ def evaluate_model(
     model = model.to(device).eval()
     depth_acc = DepthMetricAccumulator(protocol.median_scaling, protocol.min_depth, protocol.max_depth)
     structure_acc = {
-        (kind, labels): StructureMetricAccumulator(kind, protocol.max_gt_deviation, protocol.median_scaling)
+        (kind, labels): StructureMetricAccumulator(kind, protocol.max_gt_deviation, protocol.median_scaling,
+                                                      protocol.min_depth, protocol.max_depth)
         for kind, _ in STRUCTURE_KINDS
         for labels in protocol.structure_labels
     }
@@ -110,7 +119,8 @@ def evaluate_model(
         mask = sample.get("eval_mask")
         mask = None if mask is None else mask.to(device).reshape(1, gt_h, gt_w)
         start = time.perf_counter()
-        output = predict_depth(model, color[None].to(device), sample["K"].to(device), (gt_h, gt_w))
+        output = predict_depth(model, color[None].to(device), sample["K"].to(device), (gt_h, gt_w),
+                               protocol.input_resize)
         pred = output["depth_full"][:, 0]
         seconds["network"] += time.perf_counter() - start
 
@@ -129,7 +139,8 @@ def evaluate_model(
             sources = {}
             if "pseudo" in protocol.structure_labels:
                 start = time.perf_counter()
-                plane, line = pseudo_labels(rgb_uint8, name, cache)
+                plane, line = pseudo_labels(rgb_uint8, name, cache, sample.get("image_path"), sample.get("crop_box"),
+                                            file_cache)
                 sources["pseudo"] = (torch.from_numpy(plane.astype(np.int64)), torch.from_numpy(line.astype(np.int64)))
                 seconds["priors"] += time.perf_counter() - start
             if "exact" in protocol.structure_labels:
@@ -144,7 +155,9 @@ def evaluate_model(
                 for (kind, _), label_map in zip(STRUCTURE_KINDS, label_maps):
                     stats = structure_statistics(pred, gt, rays, label_map.to(device).reshape(1, gt_h, gt_w), kind,
                                                  protocol.max_gt_deviation, protocol.median_scaling, mask,
-                                                 return_maps=len(kept) < examples)
+                                                 return_maps=len(kept) < examples,
+                                                 instance_mask=mask if protocol.clip_instances else None,
+                                                 min_depth=protocol.min_depth, max_depth=protocol.max_depth)
                     (image_row,) = structure_acc[(kind, labels)].add(stats)
                     for key in ("avg_dev", "max_dev", "ratio", "num_instances", "num_reliable"):
                         row[f"{kind}_{labels}_{key}"] = image_row[key]
@@ -177,6 +190,8 @@ def evaluate_model(
         "max_depth": protocol.max_depth,
         "median_scaling": protocol.median_scaling,
         "max_gt_deviation": protocol.max_gt_deviation,
+        "clip_instances": protocol.clip_instances,
+        "input_resize": protocol.input_resize,
         "num_images": len(rows),
         "depth": depth_acc.compute(),
         "flatness": {},

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 import torch
 
-from plnet_plugin.data.images import IMAGE_SUFFIXES, ImageReadError, read_rgb
+from plnet_plugin.data.images import IMAGE_SUFFIXES, ImageReadError, read_rgb, uint8_to_image
 from plnet_plugin.geometry import pixel_rays, scale_intrinsics
 
 __all__ = ["add_arguments", "find_inputs", "intrinsics_argument", "main", "read_ply_header", "readable_inputs",
@@ -216,7 +216,7 @@ def main(args: argparse.Namespace) -> int:
         rgb = read_rgb(path)
         height, width = rgb.shape[:2]
         K = _intrinsics(intrinsics, height, width).to(args.device)
-        image = torch.from_numpy(rgb).permute(2, 0, 1).float().div(255.0)[None].to(args.device)
+        image = uint8_to_image(rgb)[None].to(args.device)
         output = predict_depth(model, image, K)
         depth = (output["depth_full"][0, 0] * args.scale).cpu()
         write_depth_png(out / f"{path.stem}_depth.png", depth.numpy())

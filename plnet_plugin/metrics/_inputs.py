@@ -78,3 +78,25 @@ def masked_median(values: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
             high = selected[selected > low].min()
         medians[row] = 0.5 * (low.to(medians.dtype) + high.to(medians.dtype))
     return medians
+
+
+def valid_depth(gt: torch.Tensor, mask, min_depth: float, max_depth: float) -> torch.Tensor:
+    """Pixels of valid ground truth, ``min_depth < gt < max_depth`` and inside ``mask`` (None: all).
+
+    The one valid range of the evaluation: the depth errors are computed on these pixels and the
+    median scaling of both the depth and the structure metrics uses them.
+    """
+    if not 0 < min_depth < max_depth:
+        raise ValueError(f"min_depth and max_depth must satisfy 0 < min_depth < max_depth, got {min_depth}, {max_depth}")
+    return as_mask_batch(mask, "mask", gt) & (gt > min_depth) & (gt < max_depth)
+
+
+def median_ratio(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Per-image median scaling factor median(gt) / median(pred) over ``valid``, float64 (B,).
+
+    ``pred``, ``gt`` and ``valid`` are (B, ...) of one shape; NaN for an image without a valid pixel.
+    """
+    batch = gt.shape[0]
+    flat = valid.reshape(batch, -1)
+    gt_median = masked_median(gt.reshape(batch, -1), flat).to(torch.float64)
+    return gt_median / masked_median(pred.reshape(batch, -1), flat).to(torch.float64)

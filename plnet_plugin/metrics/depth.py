@@ -14,7 +14,7 @@ import math
 import torch
 import torch.nn.functional as F
 
-from plnet_plugin.metrics._inputs import as_float_batch, as_mask_batch, check_same_shape, masked_median
+from plnet_plugin.metrics._inputs import as_float_batch, check_same_shape, median_ratio, valid_depth
 
 #: The per-image error names, in the column order of the paper's Tab. 1 and of Monodepth2.
 DEPTH_METRIC_NAMES: tuple[str, ...] = ("abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "a1", "a2", "a3")
@@ -51,16 +51,14 @@ def depth_errors_per_image(
         >>> out["abs_rel"], out["scale_ratio"]
         (tensor([0., 0.], dtype=torch.float64), tensor([0.3333, 0.3333], dtype=torch.float64))
     """
-    if not 0 < min_depth < max_depth:
-        raise ValueError(f"min_depth and max_depth must satisfy 0 < min_depth < max_depth, got {min_depth}, {max_depth}")
     pred = as_float_batch(pred, "pred")
     gt = as_float_batch(gt, "gt").to(pred.device)
     check_same_shape(pred, "pred", gt, "gt")
-    valid = as_mask_batch(mask, "mask", gt) & (gt > min_depth) & (gt < max_depth)
+    valid = valid_depth(gt, mask, min_depth, max_depth)
     batch = gt.shape[0]
     pred, gt, valid = pred.reshape(batch, -1), gt.reshape(batch, -1), valid.reshape(batch, -1)
     if median_scaling:
-        ratio = masked_median(gt, valid) / masked_median(pred, valid)
+        ratio = median_ratio(pred, gt, valid)
     else:
         ratio = torch.ones(batch, dtype=pred.dtype, device=pred.device)
     scaled = (pred * ratio[:, None].nan_to_num(1.0)).clamp(min_depth, max_depth)

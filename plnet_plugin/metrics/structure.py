@@ -13,9 +13,14 @@ An instance is *reliable* iff its ground-truth maximum deviation is below ``max_
 (0.3 m); the same instances are scored on the prediction. Avg Dev pools the deviations of all
 pixels of all reliable instances; Max Dev and the ratio are means over reliable instances.
 
-Pixels count only where the ground-truth depth is positive (and the optional mask holds); an
-instance needs at least 3 such pixels for a plane and 2 for a line, fewer are ignored (a TLS plane
-through 3 points and a line through 2 are exact, so they score zero deviation as they should).
+Two masks, as in the official evaluation (``evaluate_nyu_depth.py`` of HalleyJiang/PLNet at
+9775481): the median ratio is taken over ``mask`` (e.g. the Eigen crop) and the valid depth range
+``min_depth < gt < max_depth`` (the depth metrics' pixels, so both metrics scale a prediction by
+the same factor), while an instance keeps all its pixels with a positive ground-truth depth: the
+whole 608x448 instance, not only its part inside the crop. ``instance_mask`` restricts the
+instance pixels too (clipping instances to the crop is ``instance_mask=mask``). An instance needs
+at least 3 such pixels for a plane and 2 for a line, fewer are ignored (a TLS plane through 3
+points and a line through 2 are exact, so they score zero deviation as they should).
 Everything is vectorised over instances with segment sums (``bincount``, ``scatter_reduce_``) and
 runs in float64 on the input's device.
 """
@@ -29,7 +34,8 @@ from plnet_plugin.metrics._inputs import (
     as_mask_batch,
     as_tensor,
     check_same_shape,
-    masked_median,
+    median_ratio,
+    valid_depth,
 )
 
 #: Minimum number of valid pixels of a scored instance, per kind.
@@ -117,6 +123,9 @@ def structure_statistics(
     median_scaling: bool = True,
     mask=None,
     return_maps: bool = False,
+    instance_mask=None,
+    min_depth: float = 0.01,
+    max_depth: float = 10.0,
 ) -> dict[str, torch.Tensor]:
     """Per-image sums behind the flatness / straightness metrics (see the module docstring).
 
@@ -129,9 +138,15 @@ def structure_statistics(
         kind: ``"plane"`` or ``"line"``.
         max_gt_deviation: reliability threshold on the ground-truth max deviation, metres (0.3).
         median_scaling: scale each prediction by median(gt) / median(pred) over the pixels with
-            gt > 0 (and inside ``mask``) before back-projection (default True, the paper's protocol).
-        mask: optional bool (H, W) / (B, H, W) map of pixels to use.
+            ``min_depth < gt < max_depth`` inside ``mask`` before back-projection (default True, the
+            paper's protocol).
+        mask: optional bool (H, W) / (B, H, W) map of the pixels of the median ratio (the Eigen
+            crop on NYU); it does not clip the instances.
         return_maps: also return per-pixel maps for figures.
+        instance_mask: optional bool map of the pixels an instance may cover (default: every pixel
+            with gt > 0, whole instances as in the official evaluation).
+        min_depth, max_depth: valid ground truth of the median ratio, metres (0.01, 10: PLNet's,
+            the depth metrics' range).
 
     Returns:
         Dict of float64 tensors (B,): the names of :data:`STRUCTURE_SUMS` (``num_points`` counts the
@@ -172,11 +187,9 @@ def structure_statistics(
         raise ValueError(f"rays must be a floating-point tensor, got dtype {rays.dtype}")
     if rays.ndim != 4 or rays.shape[1] != 3 or rays.shape[-2:] != (height, width) or rays.shape[0] not in (1, batch):
         raise ValueError(f"rays must have shape (3, {height}, {width}) or ({batch}, 3, {height}, {width}), got {tuple(rays.shape)}")
-    usable = as_mask_batch(mask, "mask", gt) & (gt > 0)
+    usable = as_mask_batch(instance_mask, "instance_mask", gt) & (gt > 0)
     if median_scaling:
-        flat_usable = usable.reshape(batch, -1)
-        gt_median = masked_median(gt.reshape(batch, -1), flat_usable).to(dtype)
-        scale = (gt_median / masked_median(pred.reshape(batch, -1), flat_usable).to(dtype)).nan_to_num(1.0)
+        scale = median_ratio(pred, gt, valid_depth(gt, mask, min_depth, max_depth)).nan_to_num(1.0)
     else:
         scale = torch.ones(batch, dtype=dtype, device=device)
 
@@ -282,6 +295,9 @@ def structure_metrics(
     max_gt_deviation: float = 0.3,
     median_scaling: bool = True,
     mask=None,
+    instance_mask=None,
+    min_depth: float = 0.01,
+    max_depth: float = 10.0,
 ) -> dict[str, float]:
     """Flatness (``kind="plane"``) or straightness (``kind="line"``) of a batch, PLNet Tab. 2.
 
@@ -301,7 +317,8 @@ def structure_metrics(
         (1, True, True)
     """
     return summarize_structure(
-        structure_statistics(pred_depth, gt_depth, rays, labels, kind, max_gt_deviation, median_scaling, mask)
+        structure_statistics(pred_depth, gt_depth, rays, labels, kind, max_gt_deviation, median_scaling, mask,
+                             instance_mask=instance_mask, min_depth=min_depth, max_depth=max_depth)
     )
 
 
@@ -313,6 +330,7 @@ class StructureMetricAccumulator:
         kind: ``"plane"`` or ``"line"``.
         max_gt_deviation: reliability threshold in metres (0.3).
         median_scaling: per-image median scaling (True).
+        min_depth, max_depth: valid ground truth of the median ratio (0.01, 10).
 
     Example:
         >>> rays = torch.stack(torch.meshgrid(torch.linspace(-1, 1, 8), torch.linspace(-1, 1, 8), indexing="xy")
@@ -324,19 +342,22 @@ class StructureMetricAccumulator:
         (1, True)
     """
 
-    def __init__(self, kind: str = "plane", max_gt_deviation: float = 0.3, median_scaling: bool = True) -> None:
+    def __init__(self, kind: str = "plane", max_gt_deviation: float = 0.3, median_scaling: bool = True,
+                 min_depth: float = 0.01, max_depth: float = 10.0) -> None:
         if kind not in MIN_POINTS:
             raise ValueError(f"kind must be 'plane' or 'line', got {kind!r}")
         self.kind = kind
         self.max_gt_deviation = max_gt_deviation
         self.median_scaling = median_scaling
+        self.min_depth, self.max_depth = min_depth, max_depth
         self.totals = {name: 0.0 for name in STRUCTURE_SUMS}
         self.num_images = 0
 
-    def update(self, pred_depth, gt_depth, rays, labels, mask=None) -> list[dict[str, float]]:
-        """Add a batch; return one row per image with that image's own metrics."""
+    def update(self, pred_depth, gt_depth, rays, labels, mask=None, instance_mask=None) -> list[dict[str, float]]:
+        """Add a batch (masks as in :func:`structure_statistics`); return one row per image with its own metrics."""
         stats = structure_statistics(
-            pred_depth, gt_depth, rays, labels, self.kind, self.max_gt_deviation, self.median_scaling, mask
+            pred_depth, gt_depth, rays, labels, self.kind, self.max_gt_deviation, self.median_scaling, mask,
+            instance_mask=instance_mask, min_depth=self.min_depth, max_depth=self.max_depth,
         )
         return self.add(stats)
 

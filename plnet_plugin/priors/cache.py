@@ -1,14 +1,21 @@
 """On-disk cache of the prior label maps, and the ``plnet priors`` command that fills it.
 
-Layout (that of :class:`~plnet_plugin.data.sequence.SequenceDataset`): an image ``<scene>/rgb/000123.png`` caches to
-``<scene>/priors/000123_seg.png`` (superpixels, plane prior) and ``<scene>/priors/000123_line.png``
-(line supports); an image that is not inside an ``rgb/`` folder caches to a ``priors/`` folder
-beside it. Both maps are 16-bit PNGs (labels up to 65535, no 255 cap), written atomically (temp
+Layout (:mod:`plnet_plugin.priors.layout`, that of :class:`~plnet_plugin.data.sequence.SequenceDataset`):
+an image ``<scene>/rgb/000123.png`` caches to ``<scene>/priors/000123_seg.png`` (superpixels,
+plane prior) and ``<scene>/priors/000123_line.png`` (line supports); an image that is not inside
+an ``rgb/`` folder caches to a ``priors/`` folder beside it. Both maps are 16-bit PNGs (labels up to 65535, no 255 cap), written atomically (temp
 file in the same folder, then ``os.replace``): a killed run never leaves a half-written PNG.
 
-``plnet priors`` caches the maps of the default :class:`PriorConfig` (the paper's parameters).
-The cache is keyed by the image path only and does not record parameters: maps written with
-other parameters (``load_or_compute_priors(..., write=True, **params)``) are indistinguishable.
+``plnet priors SRC --out DIR`` writes the same layout under DIR, mirrored from SRC, and records
+SRC in ``DIR/priors.json``; a :class:`~plnet_plugin.priors.layout.MirroredCache` (``PriorMaskSampler(cache_dir=DIR)``,
+``plnet train --prior-cache-dir DIR``, ``plnet eval --prior-cache-dir DIR``) finds the maps of an
+image under SRC there.
+
+:func:`cache_or_compute` is the one place that reads a cache, or computes the maps (and writes
+them). ``plnet priors`` caches the maps of the default :class:`PriorConfig` (the paper's
+parameters). The cache is keyed by the image path only and does not record parameters: maps
+written with other parameters (``cache_or_compute(..., write=True, **params)``) are
+indistinguishable.
 
 Example (command line)::
 
@@ -28,21 +35,19 @@ import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 
 from plnet_plugin.data.images import IMAGE_SUFFIXES, ImageReadError, read_rgb
 
+from .layout import PRIORS_DIR, RGB_DIR, prior_cache_paths, write_manifest
 from .lines import extract_lines
 from .superpixels import DEFAULT_K, REFERENCE_AREA, as_rgb_uint8, extract_superpixels
 
 logger = logging.getLogger(__name__)
 
-#: Name of the cache folder.
-PRIORS_DIR = "priors"
-#: Name of the image folder of the dataset layout.
-RGB_DIR = "rgb"
 
 
 @dataclass(frozen=True)
@@ -72,40 +77,6 @@ def _config(params: dict) -> PriorConfig:
     if unknown:
         raise ValueError(f"unknown prior parameter(s) {unknown}; expected some of {sorted(names)}")
     return PriorConfig(**params)
-
-
-def prior_cache_paths(image_path, src_root=None, out_root=None) -> tuple[Path, Path]:
-    """Cache paths ``(seg_path, line_path)`` of an image.
-
-    Args:
-        image_path: the image file, e.g. ``<scene>/rgb/000123.png``.
-        src_root, out_root: both given: the cache path is mirrored from under ``src_root`` to
-            under ``out_root`` (``plnet priors SRC --out OUT``); ``image_path`` must then lie
-            under ``src_root``.
-
-    Returns:
-        ``<scene>/priors/000123_seg.png`` and ``<scene>/priors/000123_line.png`` (for an image
-        outside an ``rgb/`` folder, ``priors/`` beside the image).
-
-    Example:
-        >>> [p.as_posix() for p in prior_cache_paths("s/rgb/000123.png")]
-        ['s/priors/000123_seg.png', 's/priors/000123_line.png']
-        >>> [p.as_posix() for p in prior_cache_paths("a/b/x.jpg", "a", "out")]
-        ['out/b/priors/x_seg.png', 'out/b/priors/x_line.png']
-    """
-    if (src_root is None) != (out_root is None):
-        raise ValueError(f"src_root and out_root must be given together, got {src_root!r} and {out_root!r}")
-    image_path = Path(image_path)
-    folder = image_path.parent
-    cache_dir = (folder.parent if folder.name == RGB_DIR else folder) / PRIORS_DIR
-    if src_root is not None:
-        try:
-            relative = cache_dir.relative_to(Path(src_root))
-        except ValueError:
-            raise ValueError(f"image_path {str(image_path)!r} is not under src_root {str(src_root)!r}") from None
-        cache_dir = Path(out_root) / relative
-    stem = image_path.stem
-    return cache_dir / f"{stem}_seg.png", cache_dir / f"{stem}_line.png"
 
 
 def read_label_png(path) -> np.ndarray:
@@ -187,15 +158,67 @@ def read_cached_priors(seg_path, line_path, shape=None) -> tuple[np.ndarray, np.
     return plane, line
 
 
+class PriorMaps(NamedTuple):
+    """Both prior label maps of an image, (H, W) int32, and whether they came from the cache."""
+
+    plane: np.ndarray
+    line: np.ndarray
+    from_cache: bool
+
+
+def cache_or_compute(
+    seg_path, line_path, image, shape=None, write: bool = False, overwrite: bool = False, **params
+) -> PriorMaps | None:
+    """The prior label maps cached at ``seg_path`` / ``line_path``, else computed (and written).
+
+    Args:
+        seg_path, line_path: the cache files (:func:`~plnet_plugin.priors.layout.prior_cache_paths`,
+            :func:`~plnet_plugin.priors.layout.find_cache_paths`).
+        image: (H, W, 3) uint8 RGB pixels, or the path of the image file, read only when the maps
+            are computed (:class:`~plnet_plugin.data.images.ImageReadError` when unreadable);
+            None: only read the cache, and return None when it holds no valid maps.
+        shape: (H, W) the cached maps must have; maps of another shape are stale and recomputed
+            (None: any shape).
+        write: write computed maps to the cache (atomically, :func:`write_label_png`).
+        overwrite: ignore the cache and compute.
+        **params: :class:`PriorConfig` fields, used when computing.
+
+    Returns:
+        :class:`PriorMaps` ``(plane, line, from_cache)`` (None: nothing cached and no ``image``).
+
+    Example:
+        >>> import tempfile
+        >>> folder = Path(tempfile.mkdtemp())
+        >>> img = np.zeros((288, 384, 3), np.uint8); img[:, 192:] = 200
+        >>> first = cache_or_compute(folder / "a_seg.png", folder / "a_line.png", img, write=True)
+        >>> again = cache_or_compute(folder / "a_seg.png", folder / "a_line.png", img)
+        >>> first.from_cache, again.from_cache, bool((first.plane == again.plane).all())
+        (False, True, True)
+    """
+    _config(params)
+    if not overwrite:
+        cached = read_cached_priors(seg_path, line_path, shape)
+        if cached is not None:
+            return PriorMaps(*cached, True)
+    if image is None:
+        return None
+    rgb = image if isinstance(image, np.ndarray) else read_rgb(image)
+    plane, line = compute_priors(rgb, **params)
+    if write:
+        write_label_png(seg_path, plane)
+        write_label_png(line_path, line)
+    return PriorMaps(plane, line, False)
+
+
 def load_or_compute_priors(
     image_path, rgb_uint8: np.ndarray | None = None, write: bool = False, src_root=None, out_root=None, **params
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Prior label maps of an image: from its cache when valid, else computed.
+    """:func:`cache_or_compute` keyed by an image file: its cache (:func:`prior_cache_paths`) or its maps.
 
     Args:
-        image_path: the image file; its cache paths come from :func:`prior_cache_paths`.
-        rgb_uint8: (H, W, 3) uint8 pixels of the image if already loaded (else it is read). A
-            cache whose maps are not (H, W) is treated as stale and recomputed.
+        image_path: the image file.
+        rgb_uint8: (H, W, 3) uint8 pixels of the image if already loaded (else it is read when
+            needed). A cache whose maps are not (H, W) is treated as stale and recomputed.
         write: write computed maps to the cache.
         src_root, out_root: a mirrored cache location, see :func:`prior_cache_paths`.
         **params: :class:`PriorConfig` fields, used when computing.
@@ -203,18 +226,10 @@ def load_or_compute_priors(
     Returns:
         ``(plane_labels, line_labels)``, each (H, W) int32.
     """
-    _config(params)
-    seg_path, line_path = prior_cache_paths(image_path, src_root, out_root)
     shape = None if rgb_uint8 is None else np.shape(rgb_uint8)[:2]
-    cached = read_cached_priors(seg_path, line_path, shape)
-    if cached is not None:
-        return cached
-    rgb = read_rgb(image_path) if rgb_uint8 is None else rgb_uint8
-    plane, line = compute_priors(rgb, **params)
-    if write:
-        write_label_png(seg_path, plane)
-        write_label_png(line_path, line)
-    return plane, line
+    maps = cache_or_compute(*prior_cache_paths(image_path, src_root, out_root),
+                            image_path if rgb_uint8 is None else rgb_uint8, shape, write, **params)
+    return maps.plane, maps.line
 
 
 def find_images(src_dir) -> list[Path]:
@@ -240,12 +255,8 @@ def find_images(src_dir) -> list[Path]:
 
 def _cache_one(image_path: Path, seg_path: Path, line_path: Path, overwrite: bool) -> str:
     """Compute and write the default priors of one image unless cached; "cached" or "written"."""
-    if not overwrite and read_cached_priors(seg_path, line_path) is not None:
-        return "cached"
-    plane, line = compute_priors(read_rgb(image_path))
-    write_label_png(seg_path, plane)
-    write_label_png(line_path, line)
-    return "written"
+    maps = cache_or_compute(seg_path, line_path, image_path, write=True, overwrite=overwrite)
+    return "cached" if maps.from_cache else "written"
 
 
 def _init_worker() -> None:
@@ -259,7 +270,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("src_dir", metavar="SRC_DIR", type=existing_dir, help="folder searched recursively for png/jpg images")
     parser.add_argument("--out", type=output_dir, default=None, metavar="DIR",
-                        help="write the cache under DIR, mirroring the layout of SRC_DIR (default: beside the images)")
+                        help="write the cache under DIR, mirroring the layout of SRC_DIR, with DIR/priors.json naming "
+                             "SRC_DIR (read with plnet train/eval --prior-cache-dir DIR; default: beside the images)")
     parser.add_argument("--workers", type=int_at_least(1), default=min(4, os.cpu_count() or 1), metavar="N",
                         help="worker processes; 1 runs in this process (default: min(4, CPUs))")
     parser.add_argument("--skip-bad", action="store_true", help="log unreadable images and continue instead of failing")
@@ -277,6 +289,8 @@ def main(args: argparse.Namespace) -> int:
     if not images:
         raise ValueError(f"SRC_DIR {str(args.src_dir)!r} holds no {'/'.join(IMAGE_SUFFIXES)} images")
     roots = (args.src_dir, args.out) if args.out is not None else (None, None)
+    if args.out is not None:
+        write_manifest(args.out, args.src_dir)
     jobs = [(path, *prior_cache_paths(path, *roots), args.overwrite) for path in images]
     counts = {"written": 0, "cached": 0, "bad": 0}
     progress = tqdm(total=len(jobs), desc="priors", unit="img", file=sys.stderr, disable=None)

@@ -8,15 +8,10 @@ import cv2
 import numpy as np
 import torch
 
-from plnet_plugin.priors.cache import (
-    PriorConfig,
-    compute_priors,
-    prior_cache_paths,
-    read_cached_priors,
-    read_rgb,
-    write_label_png,
-)
-from plnet_plugin.priors.superpixels import as_rgb_uint8, image_to_uint8
+from plnet_plugin.data.images import image_to_uint8
+from plnet_plugin.priors.cache import PriorConfig, cache_or_compute, compute_priors
+from plnet_plugin.priors.layout import MirroredCache, find_cache_paths
+from plnet_plugin.priors.superpixels import as_rgb_uint8
 from plnet_plugin.sampling import sample_keysets
 from plnet_plugin.validation import check_labels, check_tensor
 
@@ -34,6 +29,11 @@ def resize_labels(labels: np.ndarray, height: int, width: int, crop_box=None) ->
     if labels.shape == (height, width):
         return labels
     return cv2.resize(labels.astype(np.int32), (width, height), interpolation=cv2.INTER_NEAREST_EXACT).astype(np.int32)
+
+
+def _fit(maps, height: int, width: int, crop_box) -> tuple[np.ndarray, np.ndarray]:
+    """Both maps of a stored file cropped to ``crop_box`` and resized to (height, width)."""
+    return resize_labels(maps.plane, height, width, crop_box), resize_labels(maps.line, height, width, crop_box)
 
 
 class PriorMaskSampler:
@@ -63,6 +63,8 @@ class PriorMaskSampler:
         cache: read cached label maps when present (default True).
         write_cache: compute missing maps on the stored image file (at its resolution) and write
             them to the cache (default False: a dataset may be read-only).
+        cache_dir: the ``DIR`` of ``plnet priors SRC --out DIR``: the maps of images under SRC are
+            read from (and written to) there (default None: beside the images).
         **prior_params: fields of :class:`~plnet_plugin.priors.cache.PriorConfig` used when
             computing labels (e.g. ``k=125``, ``min_length_ratio=0.1``).
 
@@ -82,6 +84,7 @@ class PriorMaskSampler:
         num_line_sets: int = 128,
         cache: bool = True,
         write_cache: bool = False,
+        cache_dir=None,
         **prior_params,
     ) -> None:
         if int(num_plane_sets) < 1 or int(num_line_sets) < 1:
@@ -90,11 +93,20 @@ class PriorMaskSampler:
         self.num_line_sets = int(num_line_sets)
         self.cache = cache
         self.write_cache = write_cache
+        self.mirror = None if cache_dir is None else MirroredCache.open(cache_dir)
         try:
             PriorConfig(**prior_params)
         except TypeError as error:
             raise ValueError(f"prior_params: {error}") from None
         self.prior_params = dict(prior_params)
+
+    def cached_labels(self, image_path, height: int, width: int, crop_box=None) -> tuple[np.ndarray, np.ndarray] | None:
+        """The cached maps of a stored image file, cropped to ``crop_box`` and resized to (height, width),
+        or None when caching is off or the file has no cache (beside it, or in ``cache_dir``)."""
+        if image_path is None or not self.cache:
+            return None
+        maps = cache_or_compute(*find_cache_paths(image_path, self.mirror), None)
+        return None if maps is None else _fit(maps, height, width, crop_box)
 
     def labels(self, rgb_uint8: np.ndarray, image_path=None, crop_box=None) -> tuple[np.ndarray, np.ndarray]:
         """Plane and line labels (H, W) int32 of one image, at its resolution.
@@ -103,21 +115,20 @@ class PriorMaskSampler:
 
         Cached maps belong to the stored image file; when ``rgb_uint8`` is a crop of it (e.g. NYU's
         16-px border), ``crop_box`` = (top, left, height, width) in the file's pixels crops them
-        the same way before they are resized to the image.
+        the same way before they are resized to the image (:meth:`cached_labels`). Without a
+        cache they are computed on ``rgb_uint8``, or, with ``write_cache``, on the stored file and
+        written.
         """
         rgb_uint8 = as_rgb_uint8(rgb_uint8)
         height, width = rgb_uint8.shape[:2]
-        if image_path is not None and self.cache:
-            cached = read_cached_priors(*prior_cache_paths(image_path))
-            if cached is not None:
-                return tuple(resize_labels(labels, height, width, crop_box) for labels in cached)
+        cached = self.cached_labels(image_path, height, width, crop_box)
+        if cached is not None:
+            return cached
         if image_path is not None and self.write_cache:
             # the cache describes the stored file: compute there, then crop and resize like the image
-            plane, line = compute_priors(read_rgb(image_path), **self.prior_params)
-            seg_path, line_path = prior_cache_paths(image_path)
-            write_label_png(seg_path, plane)
-            write_label_png(line_path, line)
-            return resize_labels(plane, height, width, crop_box), resize_labels(line, height, width, crop_box)
+            maps = cache_or_compute(*find_cache_paths(image_path, self.mirror), image_path, write=True, overwrite=True,
+                                    **self.prior_params)
+            return _fit(maps, height, width, crop_box)
         return compute_priors(rgb_uint8, **self.prior_params)
 
     def __call__(self, sample: dict) -> dict:

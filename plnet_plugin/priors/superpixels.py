@@ -24,26 +24,13 @@ import cv2
 import numpy as np
 import torch
 
-from plnet_plugin.validation import check_unit_range
+from plnet_plugin.data.images import image_to_uint8
 
 #: Image area (pixels) at which ``min_area`` is given: the paper's 384x288 training resolution.
 REFERENCE_AREA = 384 * 288
 
 #: OpenCV graph-segmentation ``k`` equivalent to scikit-image ``scale=100`` (see module docstring).
 DEFAULT_K = 125.0
-
-
-def image_to_uint8(image: torch.Tensor, name: str = "image") -> np.ndarray:
-    """A float (3, H, W) image in [0, 1] -> (H, W, 3) uint8 RGB (rounded), for the extractors.
-
-    Raises ``ValueError`` for values outside [0, 1] (by more than half a grey level): a normalised
-    image, e.g. (x - 0.45) / 0.225, would give other priors without any error.
-    """
-    if not isinstance(image, torch.Tensor) or image.ndim != 3 or image.shape[0] != 3 or not image.is_floating_point():
-        shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
-        raise ValueError(f"{name} must be a float tensor of shape (3, H, W), got {shape}")
-    check_unit_range(image, name)
-    return (image.detach().clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).cpu().numpy()
 
 
 def as_rgb_uint8(image, name: str = "rgb_uint8") -> np.ndarray:
