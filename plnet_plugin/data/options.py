@@ -4,7 +4,7 @@ The readers (``SequenceDataset``, ``SyntheticIndoor``, ``NYUDepthV2Train``, ``Fo
 differ in how they find frames and intrinsics; how a target frame becomes a sample (output size,
 which source frames, augmentation, the ``prepare`` callable, the seed) is one
 :class:`ClipOptions`, passed whole (``options=``) or as keyword fields, and each reader supplies
-only its own defaults (NYU: 288x384, frame step 10; the synthetic set: frame step 3).
+only its own defaults (NYU: 288x384, frame step 10; the synthetic set: ``SYNTHETIC_FRAME_STEP``).
 
 Example:
     >>> ClipOptions(frames=5, frame_step=10).source_offsets()
@@ -55,10 +55,10 @@ class ClipOptions:
             (cropped) stored size.
         frames: clip length, odd (1, 3 or 5): sources at :func:`frame_offsets` ``(frames, k)``.
         frame_step: k, the spacing of the clip's frames in frame numbers; ``None``: the reader's
-            default (1; NYU 10; the synthetic set 3).
+            default (1; NYU 10; the synthetic set ``SYNTHETIC_FRAME_STEP``).
         offsets: the source offsets themselves, in frame numbers and sample order (non-zero,
             distinct); overrides ``frames`` and ``frame_step`` (e.g. Monodepth2's frame ids
-            ``0 -2 2`` at k = 3 are ``(-6, 6)``). ``None``: from ``frames`` and ``frame_step``.
+            ``0 -2 2`` at k = 5 are ``(-10, 10)``). ``None``: from ``frames`` and ``frame_step``.
         augment: ``False``, ``True`` (PLNet's flip + colour jitter) or an :class:`AugmentConfig`.
         prepare: ``prepare(sample)`` called after loading and resizing, before augmentation; it
             may add (H, W) integer maps (they are flipped with the images).
