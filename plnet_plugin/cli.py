@@ -10,7 +10,8 @@ Errors: a bad argument, a missing or unreadable file, a corrupt checkpoint or im
 ``ValueError`` / ``OSError`` a sub-command raises become one line on stderr,
 ``plnet <command>: error: <message>``, and exit status 2, with no traceback; ``PLNET_DEBUG=1`` in
 the environment lets the exception through with its traceback. Ctrl-C prints
-``plnet <command>: interrupted`` and exits 130. The argument types below (:func:`int_at_least`,
+``plnet <command>: interrupted`` and exits 130 (a training run first saves its last step and says
+so, exit 130 or 143 after SIGTERM); warnings print as ``plnet <command>: warning: ...``. The argument types below (:func:`int_at_least`,
 :func:`output_dir`, ...) check values while the command line is parsed, before a sub-command
 creates anything.
 """
@@ -23,6 +24,7 @@ import math
 import os
 import shlex
 import sys
+import warnings
 from pathlib import Path
 
 #: sub-command name -> (module, one-line help)
@@ -73,8 +75,15 @@ def debug() -> bool:
 
 
 def error_line(exc: BaseException) -> str:
-    """An exception as one line (whitespace collapsed; missing optional packages name their extra)."""
-    text = " ".join(str(exc).split()) or type(exc).__name__
+    """An exception as one line: whitespace collapsed, a missing optional package names its extra,
+    and of an error re-raised from a DataLoader worker (whose message carries the worker's
+    traceback) only the original error is kept."""
+    text = str(exc)
+    if "Original Traceback" in text:
+        last = [line.strip() for line in text.splitlines() if line.strip()][-1]
+        name, _, message = last.partition(": ")
+        text = message if message and "." in name and " " not in name else last
+    text = " ".join(text.split()) or type(exc).__name__
     if isinstance(exc, ImportError) and exc.name:
         extra = EXTRAS.get(exc.name.split(".")[0])
         if extra:
@@ -158,12 +167,12 @@ def output_file(text: str) -> Path:
 
 
 def device(text: str) -> str:
-    """An argparse ``type``: ``cpu``, ``cuda`` or ``cuda:N`` of a device this machine has, or
-    ``auto`` (returned as ``cuda`` where CUDA is available, else ``cpu``)."""
+    """An argparse ``type``: ``auto``, or ``cpu``, ``cuda`` or ``cuda:N`` of a device this machine
+    has (returned as given; :func:`plnet_plugin.baseline.runtime.resolve_device` resolves ``auto``)."""
     import torch
 
     if text == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
+        return text
 
     try:
         parsed = torch.device(text)
@@ -206,6 +215,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0 if argv else 2
     prog = f"plnet {argv[0]}"
+    previous = warnings.formatwarning
+    if not debug():
+        warnings.formatwarning = lambda message, *_, **__: f"{prog}: warning: {message}\n"
     try:
         args = command_parser(argv[0]).parse_args(argv[1:])
         args.command_line = shlex.join(["plnet", *argv])
@@ -215,11 +227,13 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"{prog}: error: {error_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or a run that saved its work on SIGINT / SIGTERM
         if debug():
             raise
-        print(f"\n{prog}: interrupted", file=sys.stderr)
-        return 130
+        print(f"\n{prog}: {exc or 'interrupted'}", file=sys.stderr)
+        return getattr(exc, "exit_status", 130)
+    finally:
+        warnings.formatwarning = previous
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""DDP with 2 CPU processes (gloo) through torchrun: sharded data, rank-0 logs and checkpoints."""
+"""DDP with 2 CPU processes (gloo) through torchrun: sharded data, rank-0 logs and checkpoints, SIGTERM."""
 
 from __future__ import annotations
 
@@ -45,3 +45,33 @@ def test_two_process_ddp_run(tmp_path):
     for step in range(2):
         assert not set(ranks[0][step]) & set(ranks[1][step])
     assert not set(ranks[0][0] + ranks[0][1]) & set(ranks[1][0] + ranks[1][1])
+
+
+@pytest.mark.slow
+def test_sigterm_under_ddp_saves_once_and_every_rank_exits(tmp_path):
+    import signal
+    import time
+
+    data = write_tiny_video(tmp_path / "video", frames=10)
+    run = tmp_path / "run"
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "plnet_plugin", "train", "--data", str(data), "--height", str(HEIGHT), "--width", str(WIDTH),
+           "--frame-step", "1", "--batch-size", "2", "--steps", "500", "--save-every", "1000", "--method", "baseline",
+           "--device", "cpu", "--no-progress", "--log-every", "1", "--out", str(run)]
+    child = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    metrics = run / "metrics.jsonl"
+    deadline = time.monotonic() + 240
+    while not (metrics.is_file() and len(metrics.read_text().splitlines()) >= 3):
+        assert child.poll() is None and time.monotonic() < deadline, child.stdout.read()
+        time.sleep(0.1)
+    child.send_signal(signal.SIGTERM)  # torchrun passes it on to both ranks
+    output, _ = child.communicate(timeout=120)
+    step = load_checkpoint(run / "checkpoints" / "last.pt")["step"]
+    logged = [json.loads(line)["step"] for line in metrics.read_text().splitlines()]
+    assert step >= 3 and logged[-1] == step, output
+    assert output.count(f"plnet train: interrupted at step {step}; checkpoint saved; continue with --resume") == 1
+    # both ranks left on their own (the launcher escalates to SIGKILL otherwise) and raised nothing: the
+    # only traceback is the launcher's own SignalException
+    assert "SIGKILL" not in output and all("plnet_plugin" not in tb for tb in output.split("Traceback")[1:]), output
+    assert sorted(p.name for p in run.rglob("*") if p.is_file()) == ["config.yaml", "last.pt", "metrics.jsonl"]

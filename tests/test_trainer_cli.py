@@ -93,15 +93,16 @@ def test_sigkill_mid_run_leaves_a_valid_checkpoint_and_resume_finishes(tmp_path)
 
 
 def test_cli_reports_a_corrupt_checkpoint(tmp_path, capsys):
-    from plnet_plugin.baseline.cli import main
+    from plnet_plugin import cli
 
     (tmp_path / "run" / "checkpoints").mkdir(parents=True)
     (tmp_path / "run" / "checkpoints" / "last.pt").write_bytes(b"\x00garbage")
-    args = parse(["--data", str(write_tiny_video(tmp_path / "v")), "--height", "64", "--width", "64",
-                  "--frame-step", "1", "--batch-size", "2", "--out", str(tmp_path / "run"), "--resume",
-                  "--device", "cpu", "--method", "baseline"])
-    assert main(args) == 2
-    assert "corrupt" in capsys.readouterr().err
+    argv = ["train", "--data", str(write_tiny_video(tmp_path / "v")), "--height", "64", "--width", "64",
+            "--frame-step", "1", "--batch-size", "2", "--out", str(tmp_path / "run"), "--resume",
+            "--device", "cpu", "--method", "baseline"]
+    assert cli.main(argv) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert error[-1].startswith("plnet train: error: checkpoint") and "corrupt" in error[-1]
 
 
 def test_amp_and_cuda_need_a_gpu(tmp_path):

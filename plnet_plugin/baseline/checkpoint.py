@@ -31,6 +31,11 @@ import torch
 REQUIRED_KEYS = ("step", "epoch", "config", "model", "optimizer", "scheduler", "rng", "sampler")
 
 
+#: config fields that change the network or the meaning of its weights; a resume must match them
+ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frames", "modulation", "min_depth", "max_depth",
+                       "pose", "pose_translation_scale")
+
+
 class CheckpointError(ValueError):
     """A checkpoint is missing, corrupt, or does not fit the model/config it is loaded into."""
 
@@ -155,6 +160,27 @@ def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], what: st
             f"checkpoint {str(path)!r}: the stored {what} does not fit this configuration "
             f"(different --method/--head/--num-layers/--scales?): {' '.join(str(exc).split())}"
         ) from exc
+
+
+def check_compatible(path: str | Path, stored: dict, config, ignore: tuple[str, ...] = ()) -> None:
+    """Raise :class:`CheckpointError` when the stored config's :data:`ARCHITECTURE_FIELDS` (but
+    ``ignore``) differ from those of ``config``, the run the checkpoint is loaded into."""
+    diff = {k: (stored.get(k), getattr(config, k)) for k in ARCHITECTURE_FIELDS
+            if k not in ignore and stored.get(k) != getattr(config, k)}
+    if diff:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is incompatible with this run: "
+            + ", ".join(f"{k}: checkpoint {a!r} vs run {b!r}" for k, (a, b) in diff.items())
+        )
+
+
+def save_weights(checkpoint: str | Path, path: str | Path) -> Path:
+    """Write the depth network of a training checkpoint and its config to ``path``, without the pose
+    network and the optimiser state (a third of the size or less); :func:`load_depth_model` reads it."""
+    ckpt = load_checkpoint(checkpoint, required=("config", "model"))
+    depth = {k: v for k, v in ckpt["model"].items() if k.startswith("depth.")}
+    return save_checkpoint({"step": ckpt.get("step"), "config": ckpt["config"], "plugins": ckpt.get("plugins", []),
+                            "model": depth}, path)
 
 
 def load_depth_model(path: str | Path, map_location: str | torch.device = "cpu"):

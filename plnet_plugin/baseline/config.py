@@ -130,6 +130,8 @@ class TrainConfig:
     # run
     out: str | None = _opt(None, "run folder (default runs/<method>)")
     save_every: int = _opt(500, "checkpoint every N steps (plus at the end)")
+    keep_checkpoints: int | None = _opt(None, "keep only the newest N step_<N>.pt files; each holds the weights and "
+                                              "the optimiser state (default: all)")
     log_every: int = _opt(10, "log scalars every N steps")
     tensorboard: bool = _opt(False, "also write TensorBoard event files")
     progress: bool = _opt(True, "show a progress bar")
@@ -190,6 +192,8 @@ class TrainConfig:
             raise ValueError("depth='gt' with pose='gt' leaves nothing to learn from the photometric loss")
         if self.pose_translation_scale is not None and not self.pose_translation_scale > 0:
             raise ValueError(f"pose_translation_scale must be > 0, got {self.pose_translation_scale}")
+        if self.keep_checkpoints is not None and self.keep_checkpoints < 0:
+            raise ValueError(f"keep_checkpoints must be >= 0, got {self.keep_checkpoints}")
         if self.prior_warmup is not None and self.prior_warmup < 0:
             raise ValueError(f"prior_warmup must be >= 0, got {self.prior_warmup}")
         if self.num_workers < 0:

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -46,9 +47,29 @@ def build_dataset(config: TrainConfig, prepare: Callable[[dict], None] | None) -
     if root is None:
         if config.dataset != "synthetic":
             raise ValueError(f"--data is required for dataset {config.dataset!r}")
-        from plnet_plugin.data import write_synthetic_dataset
-
         root = default_data_root(config)
-        on_main_first(lambda: write_synthetic_dataset(  # cheap when the scenes exist
-            root, "train", height=config.height, width=config.width, **DEFAULT_SYNTHETIC))
+        on_main_first(lambda: render_default_set(root, config))  # cheap when the scenes exist
     return entry.reader()(root, entry.splits[0], options=options)
+
+
+def render_default_set(root: Path, config: TrainConfig) -> None:
+    """Render :data:`DEFAULT_SYNTHETIC` at the training resolution into ``root`` unless it is
+    complete, saying first what it renders, where, and how many frames (the progress bar
+    estimates the time left)."""
+    from plnet_plugin.data.synthetic import DatasetMismatchError, plan_synthetic_dataset, write_synthetic_dataset
+    from plnet_plugin.data.synthetic.writer import mismatch_message
+
+    settings = {"height": config.height, "width": config.width, **DEFAULT_SYNTHETIC}
+    plans = plan_synthetic_dataset(root, "train", **settings)
+    mismatch = mismatch_message(plans)
+    if mismatch is not None:
+        raise DatasetMismatchError(f"{mismatch}; plnet train renders its synthetic set with fixed settings: delete "
+                                   f"{root} or set PLNET_CACHE to another folder")
+    todo = [plan for plan in plans if plan.action in ("render", "resume")]
+    if todo:
+        frames = sum(settings["frames"] - plan.done for plan in todo)
+        print(f"rendering the synthetic training set once: {len(todo)} of {settings['scenes']} scenes x "
+              f"{settings['frames']} frames at {settings['height']}x{settings['width']} ({frames} frames to render) "
+              f"into {root} (set PLNET_CACHE to put it elsewhere; an interrupted render resumes); the bar "
+              "estimates the time left", file=sys.stderr)
+    write_synthetic_dataset(root, "train", **settings, progress=config.progress)

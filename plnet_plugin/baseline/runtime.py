@@ -53,8 +53,9 @@ def wrap_ddp(model: torch.nn.Module, device: torch.device, world_size: int) -> t
     return torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
 
 
-def all_ranks_min(value: torch.Tensor, world_size: int) -> torch.Tensor:
-    """``value`` reduced to its minimum over the ranks, in place (unchanged in a one-process run)."""
+def all_ranks_reduce(value: torch.Tensor, world_size: int, op: str = "min") -> torch.Tensor:
+    """``value`` reduced to its ``"min"`` or ``"max"`` over the ranks, in place (unchanged in a
+    one-process run)."""
     if world_size > 1:
-        dist.all_reduce(value, op=dist.ReduceOp.MIN)
+        dist.all_reduce(value, op={"min": dist.ReduceOp.MIN, "max": dist.ReduceOp.MAX}[op])
     return value

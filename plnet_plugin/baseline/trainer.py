@@ -36,6 +36,7 @@ from torch.utils.data import DataLoader, Dataset
 from plnet_plugin.baseline.checkpoint import (
     REQUIRED_KEYS,
     CheckpointError,
+    check_compatible,
     load_checkpoint,
     load_state,
     rng_state,
@@ -44,21 +45,24 @@ from plnet_plugin.baseline.checkpoint import (
 )
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.dataset import build_dataset
+from plnet_plugin.baseline.interruption import StopSignals, agree_to_stop, next_batch, stop_error
 from plnet_plugin.baseline.model import build_sfm_model
 from plnet_plugin.baseline.plugins import (
     PrepareSample,
     make_plugin_manager,
     plugin_names,
 )
-from plnet_plugin.baseline.runtime import all_ranks_min, init_distributed, resolve_device, wrap_ddp
+from plnet_plugin.baseline.run_folder import (
+    check_run_folder,
+    clear_run_folder,
+    prune_step_checkpoints,
+    remove_stale_temporaries,
+)
+from plnet_plugin.baseline.runtime import all_ranks_reduce, init_distributed, on_main_first, resolve_device, wrap_ddp
 from plnet_plugin.baseline.sampler import ResumableSampler, seed_worker
 from plnet_plugin.baseline.sinks import RunLog
 from plnet_plugin.baseline.view_synthesis import relative_motion, warp_source
 from plnet_plugin.geometry import pixel_rays
-
-#: config fields that change the network or the meaning of its weights; a resume must match them
-ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frames", "modulation", "min_depth", "max_depth",
-                       "pose", "pose_translation_scale")
 
 
 def pose_scalars(cam_to_world: torch.Tensor, predicted: torch.Tensor) -> dict[str, float]:
@@ -90,6 +94,10 @@ class Trainer:
             from ``config.dataset``.
         plugins: extra plugin objects or module names (besides ``config.plugins``).
         resume: checkpoint to continue from (``"last"``: ``<out>/checkpoints/last.pt``).
+        overwrite: start afresh in a run folder that holds a run, deleting its files first
+            (:func:`~plnet_plugin.baseline.run_folder.clear_run_folder`); without it or ``resume``
+            such a folder raises :class:`~plnet_plugin.baseline.run_folder.RunExistsError` before
+            anything is built.
 
     Example:
         >>> trainer = Trainer(TrainConfig(max_steps=2, out="runs/x"))   # doctest: +SKIP
@@ -102,6 +110,7 @@ class Trainer:
         make_dataset: Callable[[Callable[[dict], None]], Dataset] | None = None,
         plugins: tuple = (),
         resume: str | Path | None = None,
+        overwrite: bool = False,
     ):
         self.cfg = cfg = config.resolve()
         self.device = resolve_device(cfg.device)
@@ -111,6 +120,9 @@ class Trainer:
             raise ValueError(f"--amp needs a CUDA device, got device {str(self.device)!r}")
         self.out = Path(cfg.out)
         self.ckpt_dir = self.out / "checkpoints"
+        resume = None if resume is None else self.ckpt_dir / "last.pt" if str(resume) == "last" else Path(resume)
+        check_run_folder(self.out, resume, overwrite)
+        self.overwrite = overwrite
 
         torch.manual_seed(cfg.seed)
         np.random.seed(cfg.seed % 2**32)
@@ -138,7 +150,7 @@ class Trainer:
         self.nonfinite_total = 0
         self.nonfinite_streak = 0
         if resume is not None:
-            self.resume(self.ckpt_dir / "last.pt" if str(resume) == "last" else Path(resume))
+            self.resume(resume)
         elif cfg.init is not None:
             self.initialise_from(Path(cfg.init))
         self.ddp_model = wrap_ddp(self.model, self.device, self.world_size)
@@ -168,7 +180,8 @@ class Trainer:
         return save_checkpoint(self.state(), self.ckpt_dir / name)
 
     def save_periodic(self) -> None:
-        """Write ``last.pt`` and keep it as ``step_<N>.pt`` (a hard link: no second copy on disk)."""
+        """Write ``last.pt`` and keep it as ``step_<N>.pt`` (a hard link: no second copy on disk
+        until ``last.pt`` moves on); only the newest ``keep_checkpoints`` of those stay."""
         path = self.save()
         if path is None:
             return
@@ -178,28 +191,13 @@ class Trainer:
             os.link(path, keep)
         except OSError:
             shutil.copy2(path, keep)
-
-    def remove_stale_temporaries(self) -> None:
-        """Delete temporary checkpoint files a killed run left behind (``last.pt`` is never partial)."""
-        if self.is_main and self.ckpt_dir.is_dir():
-            for tmp in self.ckpt_dir.glob(".*.tmp"):
-                tmp.unlink(missing_ok=True)
-
-    def check_compatible(self, path: Path, stored: dict, ignore: tuple[str, ...] = ()) -> None:
-        """Raise :class:`CheckpointError` when a checkpoint's architecture differs from this run's."""
-        diff = {k: (stored.get(k), getattr(self.cfg, k)) for k in ARCHITECTURE_FIELDS
-                if k not in ignore and stored.get(k) != getattr(self.cfg, k)}
-        if diff:
-            raise CheckpointError(
-                f"checkpoint {str(path)!r} is incompatible with this run: "
-                + ", ".join(f"{k}: checkpoint {a!r} vs run {b!r}" for k, (a, b) in diff.items())
-            )
+        prune_step_checkpoints(self.ckpt_dir, self.cfg.keep_checkpoints)
 
     def initialise_from(self, path: Path) -> None:
         """Load only the depth + pose weights of a checkpoint (``--init``); the optimiser, schedule,
         step and RNG states start fresh. The number of frames may differ (3 -> 5 fine-tuning)."""
         ckpt = load_checkpoint(path, self.device, required=("config", "model"))
-        self.check_compatible(path, ckpt["config"], ignore=("frames",))
+        check_compatible(path, ckpt["config"], self.cfg, ignore=("frames",))
         load_state(self.model, ckpt["model"], "model", path)
 
     def resume(self, path: Path) -> None:
@@ -209,7 +207,7 @@ class Trainer:
             CheckpointError: missing/corrupt file, or a checkpoint of a different architecture.
         """
         ckpt = load_checkpoint(path, self.device, required=REQUIRED_KEYS)
-        self.check_compatible(path, ckpt["config"])
+        check_compatible(path, ckpt["config"], self.cfg)
         load_state(self.model, ckpt["model"], "model", path)
         try:
             self.optimizer.load_state_dict(ckpt["optimizer"])
@@ -310,7 +308,7 @@ class Trainer:
         self.optimizer.zero_grad(set_to_none=True)
         buffers = [b.detach().clone() for b in self.model.buffers()]
         total, terms, outputs = self.compute_losses(batch)
-        finite = all_ranks_min(torch.isfinite(total.detach()).float(), self.world_size)
+        finite = all_ranks_reduce(torch.isfinite(total.detach()).float(), self.world_size)
         scalars = {"loss": float(total.detach())}
         scalars.update({f"loss/{k}": float(v.detach()) for k, v in terms.items()})
         if finite.item() < 1:
@@ -370,13 +368,22 @@ class Trainer:
         Rank 0 writes ``<out>/config.yaml``, ``<out>/metrics.jsonl`` (one JSON object per logged
         step), TensorBoard events under ``<out>/tensorboard`` (``--tensorboard``), and checkpoints
         ``<out>/checkpoints/last.pt`` (every ``save_every`` steps and at the end) plus
-        ``step_<N>.pt`` every ``save_every`` steps (hard links to that step's ``last.pt``).
+        ``step_<N>.pt`` every ``save_every`` steps (hard links to that step's ``last.pt``; the
+        newest ``keep_checkpoints`` are kept). With ``overwrite`` the previous run's files go first.
+
+        Raises:
+            TrainingInterrupted: SIGINT or SIGTERM; ``last.pt`` holds the last completed step.
+            DataError: a batch could not be loaded; ``last.pt`` holds the last completed step.
+            NonFiniteLossError: ``max_nonfinite`` consecutive non-finite losses.
         """
         cfg = self.cfg
         if self.is_main:
+            if self.overwrite:
+                clear_run_folder(self.out)
             self.out.mkdir(parents=True, exist_ok=True)
-            self.remove_stale_temporaries()
+            remove_stale_temporaries(self.ckpt_dir)
             cfg.save(self.out / "config.yaml")
+        self.overwrite = False  # from here on the folder holds this run
         log = RunLog(self.out, cfg.tensorboard, enabled=self.is_main)
         from tqdm import tqdm
 
@@ -385,27 +392,36 @@ class Trainer:
         scalars: dict[str, float] = {}
         rate = None
         try:
-            while self.step < self.total_steps:
-                epoch, position = divmod(self.step, self.steps_per_epoch)
-                tic = time.perf_counter()
-                for batch in self.make_loader(epoch, position):
-                    scalars = self.train_step(batch)
-                    toc = time.perf_counter()  # images/s include data loading
-                    images = cfg.batch_size * self.world_size / max(toc - tic, 1e-9)
-                    tic = toc
-                    rate = images if rate is None else 0.9 * rate + 0.1 * images
-                    scalars.update(lr=self.scheduler.get_last_lr()[0], images_per_s=rate, epoch=float(epoch))
-                    bar.set_postfix({k.split("/")[-1]: f"{v:.4g}" for k, v in scalars.items() if k.startswith("loss")}
-                                    | {"img/s": f"{rate:.1f}"}, refresh=False)
-                    bar.update(1)
-                    last = self.step >= self.total_steps
-                    if self.is_main and (self.step % cfg.log_every == 0 or last):
-                        log.write(self.step, scalars)
-                        self.pm.hook.plnet_log(step=self.step, scalars=scalars, images=self._last_images, config=cfg)
-                    if self.step % cfg.save_every == 0 and not last:
-                        self.save_periodic()
-                    if last:
-                        break
+            with StopSignals() as signals:
+                while self.step < self.total_steps:
+                    epoch, position = divmod(self.step, self.steps_per_epoch)
+                    tic = time.perf_counter()
+                    batches = iter(self.make_loader(epoch, position))
+                    while self.step < self.total_steps:
+                        batch, failure = next_batch(batches)
+                        signum, failed = agree_to_stop(signals.received, failure is not None, self.world_size,
+                                                       self.device)
+                        if signum or failed:  # save the completed steps (rank 0, the others waiting), then stop
+                            self.save()
+                            on_main_first(lambda: None)
+                            raise stop_error(self.step, signum, failure)
+                        if batch is None:
+                            break
+                        scalars = self.train_step(batch)
+                        toc = time.perf_counter()  # images/s include data loading
+                        images = cfg.batch_size * self.world_size / max(toc - tic, 1e-9)
+                        tic = toc
+                        rate = images if rate is None else 0.9 * rate + 0.1 * images
+                        scalars.update(lr=self.scheduler.get_last_lr()[0], images_per_s=rate, epoch=float(epoch))
+                        bar.set_postfix({k.split("/")[-1]: f"{v:.4g}" for k, v in scalars.items() if k.startswith("loss")}
+                                        | {"img/s": f"{rate:.1f}"}, refresh=False)
+                        bar.update(1)
+                        last = self.step >= self.total_steps
+                        if self.is_main and (self.step % cfg.log_every == 0 or last):
+                            log.write(self.step, scalars)
+                            self.pm.hook.plnet_log(step=self.step, scalars=scalars, images=self._last_images, config=cfg)
+                        if self.step % cfg.save_every == 0 and not last:
+                            self.save_periodic()
             self.save()
         finally:
             bar.close()
