@@ -73,12 +73,22 @@ def plan_summary(plans: list, frames: int) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    from .synthetic.writer import plan_synthetic_dataset, scene_seed, write_synthetic_dataset
+    from .synthetic.writer import (
+        DatasetMismatchError,
+        mismatch_message,
+        plan_synthetic_dataset,
+        scene_seed,
+        write_synthetic_dataset,
+    )
 
     scenes = DEFAULT_SCENES[args.split] if args.scenes is None else args.scenes
     settings = dict(noise_std=args.noise, supersample=args.supersample, camera=args.camera, overwrite=args.overwrite)
     plans = plan_synthetic_dataset(args.out, args.split, scenes, args.frames, args.height, args.width, args.seed,
-                                   **settings)[:scenes]
+                                   **settings)
+    mismatch = mismatch_message(plans)
+    if mismatch is not None and not args.overwrite:
+        raise DatasetMismatchError(f"{mismatch}; pass --overwrite to re-render the set, or choose another --out")
+    plans = plans[:scenes]
     write_synthetic_dataset(args.out, args.split, scenes, args.frames, args.height, args.width, args.seed,
                             progress=not args.no_progress, workers=args.workers, **settings)
     if args.preview is not None:

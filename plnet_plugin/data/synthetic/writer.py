@@ -164,7 +164,7 @@ def mismatch_message(plans: list[ScenePlan]) -> str | None:
         diff = ", ".join(f"{k} {stored.get(k)!r} (asked {v!r})" for k, v in first.meta.items() if stored.get(k) != v)
         why = f"was rendered with other settings: {diff}"
     more = f" (and {len(bad) - 1} more scene folder(s))" if len(bad) > 1 else ""
-    return f"{first.directory} {why}{more}; pass --overwrite to re-render the set, or choose another folder"
+    return f"{first.directory} {why}{more}"
 
 
 def write_synthetic_dataset(
@@ -216,7 +216,8 @@ def write_synthetic_dataset(
                                    supersample=supersample, camera=camera, overwrite=overwrite)
     message = mismatch_message(plans)
     if message is not None and not overwrite:
-        raise DatasetMismatchError(message)
+        raise DatasetMismatchError(f"{message}; re-render the set with overwrite=True (plnet synth --overwrite) "
+                                   "or choose another folder")
     for plan in plans[scenes:]:  # --overwrite: the folders beyond ``scenes`` are not part of the set
         shutil.rmtree(plan.directory)
     plans = plans[:scenes]
