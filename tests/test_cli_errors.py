@@ -11,7 +11,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
-from test_eval_cli import checkpoint  # noqa: F401  (fixture)
+from test_eval_cli import checkpoint, write_nyu2_test  # noqa: F401  (checkpoint: a fixture)
 
 from plnet_plugin import cli
 
@@ -34,7 +34,7 @@ def assert_one_line_error(status: int, err: str, command: str, *needles: str) ->
         assert needle in lines[-1], (needle, err)
 
 
-@pytest.mark.parametrize("name", sorted(set(cli.COMMANDS) - {"ablate", "demo", "eval"}))
+@pytest.mark.parametrize("name", sorted(cli.COMMANDS))
 def test_every_flag_has_help_and_shows_its_default(name):
     parser = cli.command_parser(name)
     formatter = parser._get_formatter()
@@ -137,6 +137,64 @@ def test_export_bad_input_is_one_line(case, files, checkpoint, capsys):  # noqa:
         if flag not in args:
             args += [flag, value]
     assert_one_line_error(*run(["export", *args], capsys), "export", *needles)
+    assert not files["out"].exists()
+
+
+EVAL_CASES = {
+    "missing data": (["--data", "{missing}"], "argument --data:", "does not exist"),
+    "unknown layout": (["--data", "{empty}"], "cannot tell the dataset layout"),
+    "zero max images": (["--max-images", "0"], "argument --max-images: must be >= 1, got 0"),
+    "negative figures": (["--figures", "-1"], "argument --figures: must be >= 0, got -1"),
+    "garbage checkpoint": (["--checkpoint", "{garbage}"], "corrupt or not a plnet_plugin checkpoint"),
+    "out is a file": (["--out", "{file}"], "argument --out:", "is a file, expected a folder"),
+    "corrupt test image": ([], "00001_colors.png", "--skip-bad"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(EVAL_CASES))
+def test_eval_bad_input_is_one_line(case, files, checkpoint, capsys):  # noqa: F811
+    nyu = write_nyu2_test(files["out"].parent / "nyu")
+    (nyu / "nyu2_test" / "00001_colors.png").write_bytes(b"truncated")
+    argv, *needles = EVAL_CASES[case]
+    values = {**files, "missing": files["out"].parent / "missing"}
+    args = [a.format(**values) for a in argv]
+    defaults = {"--checkpoint": str(checkpoint), "--data": str(nyu), "--out": str(files["out"])}
+    for flag, value in defaults.items():
+        if flag not in args:
+            args += [flag, value]
+    assert_one_line_error(*run(["eval", *args, "--no-progress", "--device", "cpu"], capsys), "eval", *needles)
+
+
+def test_eval_skip_bad_scores_the_readable_images(files, checkpoint, capsys):  # noqa: F811
+    import json
+
+    nyu = write_nyu2_test(files["out"].parent / "nyu")
+    (nyu / "nyu2_test" / "00001_colors.png").write_bytes(b"truncated")
+    argv = ["eval", "--checkpoint", str(checkpoint), "--data", str(nyu), "--out", str(files["out"]), "--skip-bad",
+            "--no-structure", "--figures", "0", "--no-progress", "--device", "cpu"]
+    with pytest.warns(RuntimeWarning, match="skipping: cannot read image .*00001_colors.png"):
+        assert cli.main(argv) == 0
+    captured = capsys.readouterr()
+    assert captured.out.startswith("1 images (1 unreadable skipped), protocol nyu:")
+    summary = json.loads((files["out"] / "metrics.json").read_text())
+    assert summary["num_images"] == 1 and len(summary["skipped"]) == 1
+
+
+@pytest.mark.parametrize("command, argv, needle", [
+    ("demo", ["--out", "{file}"], "argument --out:"),
+    ("demo", ["--steps", "0"], "argument --steps: must be >= 1, got 0"),
+    ("demo", ["--lr", "-1"], "argument --lr: must be > 0"),
+    ("demo", ["--height", "100"], "height must be a positive multiple of 32, got 100"),
+    ("ablate", ["--work", "{file}"], "argument --work:"),
+    ("ablate", ["--test-images", "0"], "argument --test-images: must be >= 1"),
+    ("train", ["--out", "{file}", "--data", "{empty}"], "is a file, expected a run folder"),
+    ("train", ["--steps", "-1"], "max_steps must be >= 0"),
+    ("train", ["--config", "{missing}"], "not found"),
+])
+def test_demo_ablate_and_train_bad_input_is_one_line(command, argv, needle, files, capsys):
+    values = {**files, "missing": files["out"].parent / "missing.yaml"}
+    args = [a.format(**values) for a in argv]
+    assert_one_line_error(*run([command, *args, "--device", "cpu"], capsys), command, needle)
     assert not files["out"].exists()
 
 

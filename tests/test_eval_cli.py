@@ -176,11 +176,14 @@ def write_nyu2_test(root, count=2):
     return root
 
 
-def test_plnet_eval_on_nyu_layout_reports_published_rows(tmp_path, checkpoint):
+def test_plnet_eval_on_nyu_layout_reports_published_rows(tmp_path, checkpoint, capsys):
     data = write_nyu2_test(tmp_path / "nyu")
     out = tmp_path / "eval"
     assert cli.main(["eval", "--checkpoint", str(checkpoint), "--data", str(data), "--out", str(out),
                      "--figures", "1", "--no-progress", "--device", "cpu"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[1].startswith("plane (pseudo instances): Avg Dev ") and " R_plane " in printed[1]
+    assert printed[2].startswith("line (pseudo instances): Avg Dev ") and " R_line " in printed[2]
     summary = json.loads((out / "metrics.json").read_text())
     assert summary["protocol"] == "nyu" and summary["depth"]["num_images"] == 2
     assert summary["flatness"]["pseudo"]["num_instances"] > 0
@@ -337,5 +340,8 @@ def test_build_test_dataset_recognises_each_layout(tmp_path):
     cv2.imwrite(str(flat / "scene0000_00_depth_000000.png"), np.ones((12, 16), np.uint16))
     dataset, protocol = build_test_dataset("auto", flat)
     assert type(dataset).__name__ == "ScanNetDepthTest" and protocol == "scannet"
-    with pytest.raises(ValueError, match="--dataset"):
+    with pytest.raises(ValueError, match="nowhere' does not exist"):
         build_test_dataset("auto", tmp_path / "nowhere")
+    (tmp_path / "unknown").mkdir()
+    with pytest.raises(ValueError, match="cannot tell the dataset layout .*; pass --dataset"):
+        build_test_dataset("auto", tmp_path / "unknown")

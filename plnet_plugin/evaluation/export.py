@@ -87,8 +87,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from plnet_plugin.baseline.checkpoint import load_depth_model
+    from plnet_plugin.baseline.runtime import resolve_device
 
-    model, _ = load_depth_model(args.checkpoint, map_location=args.device)
+    model, _ = load_depth_model(args.checkpoint, map_location=resolve_device(args.device))
     path = export_depth_model(model, args.out, args.format)
     print(f"wrote {path} ({args.format}): (image (B,3,{model.height},{model.width}), K (B,3,3)) -> depth (B,1,H,W)")
     return 0

@@ -23,19 +23,37 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch.utils.data import DataLoader, Subset
+from torch.utils.data import DataLoader, Dataset, Subset
 
-from plnet_plugin.data.images import image_to_uint8
+from plnet_plugin.data.images import ImageReadError, image_to_uint8
 from plnet_plugin.evaluation.inference import predict_depth
 from plnet_plugin.evaluation.labels import exact_line_support, pseudo_labels
 from plnet_plugin.evaluation.protocol import STRUCTURE_KINDS, EvalProtocol, resolve_protocol
 from plnet_plugin.geometry import pixel_rays, scale_intrinsics
 from plnet_plugin.metrics import DepthMetricAccumulator, StructureMetricAccumulator, structure_statistics
+
+
+class SkipUnreadable(Dataset):
+    """``dataset`` whose samples that raise :class:`~plnet_plugin.data.images.ImageReadError` come
+    back as ``{"unreadable": message, "index": i}`` instead (``--skip-bad``)."""
+
+    def __init__(self, dataset):
+        self.dataset = dataset
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, index: int) -> dict:
+        try:
+            return self.dataset[index]
+        except ImageReadError as exc:
+            return {"unreadable": str(exc), "index": index}
 
 
 def _sample_name(sample: dict, position: int) -> str:
@@ -59,6 +77,7 @@ def evaluate_model(
     prior_cache: str | Path | None = None,
     examples: int = 0,
     prior_cache_dir: str | Path | None = None,
+    skip_bad: bool = False,
 ) -> dict:
     """Evaluate a depth network on a test set (see the module docstring for the steps).
 
@@ -75,11 +94,14 @@ def evaluate_model(
         prior_cache_dir: the ``DIR`` of ``plnet priors DATA --out DIR`` for the test images; the
             cache of ``plnet priors`` beside the images is read without it.
         examples: keep arrays of the first N images for figures (``results["examples"]``).
+        skip_bad: skip samples whose files cannot be read (listed in ``results["skipped"]``, with a
+            warning) instead of raising :class:`~plnet_plugin.data.images.ImageReadError`.
 
     Returns:
         ``{"protocol", "min_depth", "max_depth", "median_scaling", "max_gt_deviation",
-        "clip_instances", "input_resize", "num_images", "depth": {...}, "flatness": {source: {...}}, "straightness": {source:
-        {...}}, "per_image": [row, ...], "seconds": {...}, "examples": [...]}``; ``depth`` as
+        "clip_instances", "input_resize", "num_images", "depth": {...}, "flatness": {source: {...}},
+        "straightness": {source: {...}}, "per_image": [row, ...], "skipped": [message, ...],
+        "seconds": {...}, "examples": [...]}``; ``depth`` as
         :func:`plnet_plugin.metrics.depth_metrics`, the structure dicts as
         :func:`plnet_plugin.metrics.summarize_structure` pooled over the dataset.
     """
@@ -105,13 +127,18 @@ def evaluate_model(
         for labels in protocol.structure_labels
     }
     seconds = {"network": 0.0, "priors": 0.0, "metrics": 0.0}
-    rows, kept = [], []
-    loader = DataLoader(dataset, batch_size=None, shuffle=False, num_workers=num_workers)
+    rows, kept, skipped = [], [], []
+    loader = DataLoader(SkipUnreadable(dataset) if skip_bad else dataset, batch_size=None, shuffle=False,
+                        num_workers=num_workers)
     if progress:
         from tqdm import tqdm
 
         loader = tqdm(loader, total=len(dataset), desc=f"eval ({protocol.name})", unit="img")
     for position, sample in enumerate(loader):
+        if "unreadable" in sample:
+            warnings.warn(f"skipping: {sample['unreadable']}", RuntimeWarning, stacklevel=2)
+            skipped.append(sample["unreadable"])
+            continue
         name = _sample_name(sample, position)
         color = sample["color"][0] if sample["color"].ndim == 4 else sample["color"]
         gt = sample["depth_gt"].to(device).reshape(1, *sample["depth_gt"].shape[-2:])
@@ -184,6 +211,8 @@ def evaluate_model(
                 example[f"line_dev_{labels}"] = maps[("line", labels)]
             kept.append(example)
     model.train(was_training)
+    if not rows and skipped:
+        raise ImageReadError(f"none of the {len(skipped)} test samples could be read; the first: {skipped[0]}")
     results = {
         "protocol": protocol.name,
         "min_depth": protocol.min_depth,
@@ -197,6 +226,7 @@ def evaluate_model(
         "flatness": {},
         "straightness": {},
         "per_image": rows,
+        "skipped": skipped,
         "seconds": seconds,
         "examples": kept,
     }

@@ -203,9 +203,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from plnet_plugin.baseline.checkpoint import load_depth_model
+    from plnet_plugin.baseline.runtime import resolve_device
     from plnet_plugin.evaluation.inference import predict_depth
 
     intrinsics = None if args.intrinsics is None else intrinsics_argument(args.intrinsics)
+    args.device = resolve_device(args.device)
     model, config = load_depth_model(args.checkpoint, map_location=args.device)
     if args.planar and config.head != "planar":
         raise ValueError(f"--planar needs a planar head; checkpoint {str(args.checkpoint)!r} has head {config.head!r}")

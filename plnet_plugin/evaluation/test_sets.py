@@ -22,6 +22,8 @@ def build_test_dataset(kind: str, data: str | Path, protocol: str | None = None,
         ``(dataset, protocol_name)``.
     """
     data = Path(data)
+    if not data.exists():
+        raise ValueError(f"--data {str(data)!r} does not exist")
     if kind == "auto":
         if data.suffix == ".mat":
             kind = "nyu-mat"
@@ -32,7 +34,8 @@ def build_test_dataset(kind: str, data: str | Path, protocol: str | None = None,
         elif (data / "test").is_dir():
             kind = "synthetic"
         else:
-            raise ValueError(f"--data {data}: cannot tell the dataset layout; pass --dataset")
+            raise ValueError(f"--data {str(data)!r}: cannot tell the dataset layout (no nyu2_test/, *_colors.png, "
+                             "*_color_*.jpg or test/ inside); pass --dataset")
     reader_protocol = protocol or "plnet"
     eval_protocol = "nyu" if reader_protocol == "plnet" else "nyu-p2net"
     if kind == "scannet-pose":
