@@ -70,26 +70,45 @@ def test_prior_warmup_reaches_only_the_rows_with_consistency_terms(tmp_path):
 
 
 def test_a_finished_run_is_reused_only_for_the_same_config(tmp_path, monkeypatch):
-    trained = []
+    """train_run keeps depth weights only, reuses them for the same config (display fields aside),
+    resumes an interrupted run of the same config and trains afresh for another."""
+    import torch
+
+    from plnet_plugin.baseline.checkpoint import load_checkpoint, save_checkpoint
+
+    calls = []
 
     class Recorder:
-        def __init__(self, config):
-            trained.append(config)
+        def __init__(self, config, resume=None, overwrite=False):
+            self.config = config
+            calls.append((config.max_steps, resume, overwrite))
 
         def train(self):
-            (Path(trained[-1].out) / "checkpoints").mkdir(parents=True, exist_ok=True)
-            (Path(trained[-1].out) / "checkpoints" / "last.pt").write_bytes(b"new")
+            out = Path(self.config.out)
+            model = {"depth.w": torch.full((2,), float(self.config.max_steps)), "pose.w": torch.zeros(1000)}
+            save_checkpoint({"step": self.config.max_steps, "config": self.config.to_dict(), "model": model,
+                             "optimizer": {"state": torch.zeros(1000)}}, out / "checkpoints" / "last.pt")
+            self.config.save(out / "config.yaml")
 
     monkeypatch.setattr("plnet_plugin.baseline.trainer.Trainer", Recorder)
     config = ablation.row_config("l", 0, AblationBudget(steps=7), tmp_path, tmp_path / "l", progress=False)
-    checkpoint = runs.train_run(config)
-    assert len(trained) == 1 and checkpoint.read_bytes() == b"new"
+    weights = runs.train_run(config)
+    assert calls == [(7, None, True)] and weights == tmp_path / "l" / "model.pt"
+    stored = load_checkpoint(weights)
+    assert set(stored["model"]) == {"depth.w"} and "optimizer" not in stored and stored["config"] == config.to_dict()
+    assert not (tmp_path / "l" / "checkpoints").exists()
     assert json.loads((tmp_path / "l" / "done.json").read_text()) == runs.run_identity(config)
-    checkpoint.write_bytes(b"finished")
     shown = dataclasses.replace(config, progress=True, log_every=1)  # display fields only
-    assert runs.train_run(shown) == checkpoint and len(trained) == 1 and checkpoint.read_bytes() == b"finished"
-    runs.train_run(dataclasses.replace(config, max_steps=8))
-    assert len(trained) == 2 and checkpoint.read_bytes() == b"new"
+    assert runs.train_run(shown) == weights and len(calls) == 1
+    longer = dataclasses.replace(config, max_steps=8)
+    runs.train_run(longer)
+    assert calls[-1] == (8, None, True) and float(load_checkpoint(weights)["model"]["depth.w"][0]) == 8.0
+    # interrupted: config.yaml and last.pt of the same config, no done.json -> resumed
+    (tmp_path / "l" / "done.json").unlink()
+    Recorder(longer).train()
+    calls.pop()
+    runs.train_run(longer)
+    assert calls[-1] == (8, tmp_path / "l" / "checkpoints" / "last.pt", False)
 
 
 def test_table_means_spread_and_relative_change():

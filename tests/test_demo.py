@@ -47,7 +47,14 @@ def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capsys):
         assert set(result["flatness"]) == {"pseudo", "exact"}, name
     for figure in report["figures"]:
         assert (out / "figures").samefile(type(out)(figure).parent) and type(out)(figure).stat().st_size > 1000
-    checkpoint = out / "runs" / "plnet" / "checkpoints" / "last.pt"
-    before = checkpoint.stat().st_mtime_ns
+    weights = {method: out / "runs" / method / "model.pt" for method in ("baseline", "plnet")}
+    assert not list((out / "runs").rglob("checkpoints"))
+    assert sorted(p.name for p in out.rglob("*.pt")) == ["model.pt", "model.pt"]  # no optimiser state, no step_*.pt
+    assert f"{weights['plnet']}" in printed and "MB" in printed  # it says where it wrote what
+    before = {method: path.stat().st_mtime_ns for method, path in weights.items()}
     assert cli.main(["demo", "--out", str(out), *TINY[:-1]]) == 0  # progress bars on this time
-    assert checkpoint.stat().st_mtime_ns == before  # same config: the finished run is reused, not retrained
+    assert {m: p.stat().st_mtime_ns for m, p in weights.items()} == before  # same config: reused, not retrained
+    assert capsys.readouterr().err.count("finished run of the same config, reused") == 2
+    assert cli.main(["demo", "--out", str(out), *TINY, "--lr", "2e-4"]) == 0
+    assert all(p.stat().st_mtime_ns != before[m] for m, p in weights.items())  # another config: retrained
+    assert "other settings (lr); training afresh" in capsys.readouterr().err

@@ -3,11 +3,11 @@
 While :meth:`Trainer.train <plnet_plugin.baseline.trainer.Trainer.train>` runs, :class:`StopSignals`
 turns the first SIGINT (Ctrl-C) or SIGTERM (what schedulers send before they pre-empt a job) into
 a request: the step in progress finishes, ``last.pt`` is written at that step, and the trainer
-raises :class:`TrainingInterrupted` (``plnet train`` exits 130 or 143). A second signal meets the
-previous handler again (Ctrl-C twice interrupts at once; ``last.pt`` stays the last complete
-one). A batch that fails to load raises :class:`DataError` after the same save. Under DDP the
-ranks agree on both before each step (:func:`agree_to_stop`), so all of them stop at the same
-step, rank 0 writes, and every rank exits.
+raises :class:`TrainingInterrupted` (``plnet train`` exits 130 or 143). Further signals are
+ignored meanwhile (SIGKILL stops at once; ``last.pt`` stays the last complete one). A batch that
+fails to load raises :class:`DataError` after the same save. Under DDP the ranks agree on both
+before each step (:func:`agree_to_stop`), so all of them stop at the same step, rank 0 writes,
+and every rank exits.
 """
 
 from __future__ import annotations
@@ -25,19 +25,18 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class TrainingInterrupted(KeyboardInterrupt):
-    """A stop signal ended the run; ``last.pt`` holds step ``step``. A ``KeyboardInterrupt``, so
-    that code catching ``Exception`` lets it through, as it does Ctrl-C.
+    """A stop signal ended the run after saving its work. A ``KeyboardInterrupt``, so that code
+    catching ``Exception`` lets it through, as it does Ctrl-C.
 
     Attributes:
-        step: the last completed (and saved) step.
         signum: the signal number (2 SIGINT, 15 SIGTERM); ``exit_status`` is 128 + signum.
-        hint: how to continue, the end of the message.
+        step: the last completed step, which ``last.pt`` holds (None: several runs stopped).
     """
 
-    def __init__(self, step: int, signum: int, hint: str = "continue with --resume"):
-        self.step, self.signum, self.hint = step, signum, hint
+    def __init__(self, signum: int, message: str, step: int | None = None):
+        self.signum, self.step = signum, step
         self.exit_status = 128 + signum
-        super().__init__(f"interrupted at step {step}; checkpoint saved; {hint}")
+        super().__init__(message)
 
 
 class DataError(ValueError):
@@ -45,10 +44,11 @@ class DataError(ValueError):
 
 
 class StopSignals:
-    """Context manager recording the first SIGINT / SIGTERM in :attr:`received` (0: none).
+    """Context manager recording the first SIGINT / SIGTERM in :attr:`received` (0: none); later
+    ones are ignored until the context ends (a scheduler or a launcher may send one twice).
 
-    Handlers are installed only in the main thread (elsewhere the context is inert) and the
-    previous ones are restored after the first signal and on exit.
+    Handlers are installed only in the main thread (elsewhere the context is inert); the previous
+    ones come back on exit.
     """
 
     def __init__(self):
@@ -57,12 +57,6 @@ class StopSignals:
 
     def _handle(self, signum, frame) -> None:
         self.received = self.received or signum
-        self._restore()
-
-    def _restore(self) -> None:
-        for signum, handler in self._previous.items():
-            signal.signal(signum, handler)
-        self._previous = {}
 
     def __enter__(self) -> StopSignals:
         if threading.current_thread() is threading.main_thread():
@@ -70,7 +64,9 @@ class StopSignals:
         return self
 
     def __exit__(self, *exc) -> None:
-        self._restore()
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous = {}
 
 
 def agree_to_stop(signum: int, failed: bool, world_size: int, device: torch.device) -> tuple[int, bool]:
@@ -97,7 +93,7 @@ def stop_error(step: int, signum: int, failure: Exception | None) -> Exception:
     """What a run stopped after ``step`` (saved) raises: :class:`TrainingInterrupted` for a signal,
     else :class:`DataError` naming the failure (None: it happened on another rank)."""
     if signum:
-        return TrainingInterrupted(step, signum)
+        return TrainingInterrupted(signum, f"interrupted at step {step}; checkpoint saved; continue with --resume", step)
     from plnet_plugin.cli import error_line
 
     reason = error_line(failure) if failure is not None else "another process could not load its batch"

@@ -15,7 +15,6 @@ the control ``--pose gt`` and the warm-up of L_pc and L_lc, ``--prior-warmup``).
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from plnet_plugin.experiments.budget import AblationBudget, add_budget_arguments, budget_arguments
@@ -23,41 +22,39 @@ from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, format_table
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from plnet_plugin.cli import device, int_at_least, output_dir, positive_float
+
     defaults = AblationBudget()
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/results"), help="where the results go")
-    parser.add_argument("--work", type=Path, default=Path("runs/ablation"), help="data and run folders")
+    parser.add_argument("--out", type=output_dir, default=Path("benchmarks/results"), help="where the results go")
+    parser.add_argument("--work", type=output_dir, default=Path("runs/ablation"), help="data and run folders")
     parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), help="Table 3 rows to run")
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(defaults.seeds), help="training seeds")
+    parser.add_argument("--seeds", type=int_at_least(0), nargs="+", default=list(defaults.seeds), help="training seeds")
     add_budget_arguments(parser, defaults)
-    parser.add_argument("--test-images", type=int, default=None, help="evaluate the first N test frames only")
-    parser.add_argument("--device", default=defaults.device)
-    parser.add_argument("--prior-warmup", type=int, default=defaults.prior_warmup,
+    parser.add_argument("--test-images", type=int_at_least(1), default=None,
+                        help="evaluate the first N test frames only (default: all)")
+    parser.add_argument("--device", type=device, default=defaults.device, help="cpu, cuda, cuda:N or auto")
+    parser.add_argument("--prior-warmup", type=int_at_least(0), default=defaults.prior_warmup,
                         help="steps over which L_pc and L_lc ramp up from 0 in the rows that have them "
                              "(0 = the paper: on from the start)")
     parser.add_argument("--plugin", dest="plugins", action="append", default=[],
-                        help="extra plugin module for every run (repeatable), e.g. gt_prior_labels")
+                        help="extra plugin module for every run (repeatable), e.g. gt_prior_labels (default: none)")
     parser.add_argument("--normalise-depth", action=argparse.BooleanOptionalAction, default=None,
                         help="warp with the target depth divided by its mean (default: the synthetic preset, on)")
-    parser.add_argument("--pose-translation-scale", type=float, default=None,
+    parser.add_argument("--pose-translation-scale", type=positive_float, default=None,
                         help="pose decoder translation per unit of raw output (default: the synthetic preset, 0.1; "
                              "Monodepth2: 0.01)")
     parser.add_argument("--name", default="ablation_synthetic",
                         help="file name stem of the results: NAME.json, NAME.md, NAME_points.png")
-    parser.add_argument("--note", default="", help="a remark stored with the results (e.g. 'smoke run')")
+    parser.add_argument("--note", default="", help="a remark stored with the results, e.g. 'smoke run' (default: none)")
 
 
 def main(args: argparse.Namespace) -> int:
     """Run the ablation of ``args``; ``args.command_line`` (the command as typed) is recorded."""
     from plnet_plugin.experiments.ablation import run_ablation
 
-    try:
-        budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
-                                device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
-                                normalise_depth=args.normalise_depth,
-                                pose_translation_scale=args.pose_translation_scale)
-    except ValueError as exc:
-        print(f"plnet ablate: error: {exc}", file=sys.stderr)
-        return 2
+    budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
+                            device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
+                            normalise_depth=args.normalise_depth, pose_translation_scale=args.pose_translation_scale)
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
                           getattr(args, "command_line", ""), args.note, args.name)
     for protocol in PROTOCOLS:

@@ -176,20 +176,25 @@ class DemoBudget:
 
 def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudget | DemoBudget) -> None:
     """The flags of a training budget shared by ``plnet ablate`` and ``plnet demo``."""
-    parser.add_argument("--steps", type=int, default=defaults.steps, help="optimiser steps per run")
-    parser.add_argument("--height", type=int, default=defaults.height)
-    parser.add_argument("--width", type=int, default=defaults.width)
-    parser.add_argument("--batch-size", type=int, default=defaults.batch_size)
-    parser.add_argument("--lr", type=float, default=defaults.lr)
-    parser.add_argument("--train-scenes", type=int, default=defaults.train_scenes)
-    parser.add_argument("--train-frames", type=int, default=defaults.train_frames)
-    parser.add_argument("--test-scenes", type=int, default=defaults.test_scenes)
-    parser.add_argument("--test-frames", type=int, default=defaults.test_frames)
-    parser.add_argument("--frame-step", type=int, default=defaults.frame_step,
+    from plnet_plugin.cli import int_at_least, positive_float
+
+    positive = int_at_least(1)
+    parser.add_argument("--steps", type=positive, default=defaults.steps, help="optimiser steps per run")
+    parser.add_argument("--height", type=positive, default=defaults.height,
+                        help="training and evaluation height (multiple of 32)")
+    parser.add_argument("--width", type=positive, default=defaults.width,
+                        help="training and evaluation width (multiple of 32)")
+    parser.add_argument("--batch-size", type=positive, default=defaults.batch_size, help="images per step")
+    parser.add_argument("--lr", type=positive_float, default=defaults.lr, help="Adam learning rate")
+    parser.add_argument("--train-scenes", type=positive, default=defaults.train_scenes, help="synthetic training rooms")
+    parser.add_argument("--train-frames", type=positive, default=defaults.train_frames, help="frames per training room")
+    parser.add_argument("--test-scenes", type=positive, default=defaults.test_scenes, help="held-out test rooms")
+    parser.add_argument("--test-frames", type=positive, default=defaults.test_frames, help="frames per test room")
+    parser.add_argument("--frame-step", type=positive, default=defaults.frame_step,
                         help="k, source frames at t - k and t + k (default: the synthetic preset, 5)")
     parser.add_argument("--pose", choices=POSE_SOURCES, default=defaults.pose,
                         help="camera motion: the pose network (paper) or the rendered ground truth (control)")
-    parser.add_argument("--disparity-range", type=float, nargs=2, default=defaults.disparity_range,
+    parser.add_argument("--disparity-range", type=positive_float, nargs=2, default=defaults.disparity_range,
                         metavar=("MIN", "MAX"), help="depth range (m) of the sigmoid disparity head (rows b, d)")
     parser.add_argument("--camera", choices=tuple(CAMERA_MOTIONS), default=defaults.camera,
                         help="camera motion of the rendered rooms: walk (walking pace, steady heading) or handheld "

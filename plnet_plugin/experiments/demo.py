@@ -11,7 +11,8 @@
 4. write ``OUT/demo.json``, ``OUT/demo.md`` (the side-by-side table) and the figures of
    :func:`~plnet_plugin.experiments.figures.demo_figures` in ``OUT/figures``.
 
-Finished runs in ``OUT/runs`` with the same config are reused
+Finished runs in ``OUT/runs`` whose stored config matches are reused, and each keeps only its
+depth network's weights, ``OUT/runs/<method>/model.pt``
 (:func:`~plnet_plugin.experiments.runs.train_run`).
 """
 
@@ -36,17 +37,70 @@ from plnet_plugin.experiments.runs import (
 
 
 def train_runs(configs: list, workers: int) -> list[Path]:
-    """:func:`train_run` of every config, ``workers`` at a time in single-threaded processes
-    (1: one after the other in this process); returns the last checkpoints in order."""
+    """:func:`~plnet_plugin.experiments.runs.train_run` of every config, ``workers`` at a time in
+    single-threaded processes (1: one after the other in this process); returns the weights files
+    in order.
+
+    A SIGINT or SIGTERM this process gets is passed on to the training processes (Ctrl-C reaches
+    them from the terminal too); each saves its last completed step and stops, and once all have
+    stopped this raises :class:`~plnet_plugin.baseline.interruption.TrainingInterrupted`. A run
+    that fails says why in one line and this raises ``ValueError`` after the others finished.
+    """
     if workers <= 1 or len(configs) <= 1:
         return [train_run(config) for config in configs]
     import multiprocessing
+    import os
+
+    from plnet_plugin.baseline.interruption import StopSignals, TrainingInterrupted
+
+    context = multiprocessing.get_context("spawn")
+    with StopSignals() as signals:
+        for first in range(0, len(configs), workers):
+            processes = [context.Process(target=_train_run_process, args=(config,))
+                         for config in configs[first : first + workers]]
+            for process in processes:
+                process.start()
+            passed_on = False
+            while any(process.is_alive() for process in processes):
+                for process in processes:
+                    process.join(0.2)
+                if signals.received and not passed_on:
+                    for process in processes:
+                        if process.is_alive():
+                            os.kill(process.pid, signals.received)
+                    passed_on = True
+            codes = {Path(config.out).name: process.exitcode for config, process in zip(configs[first:], processes)}
+            if signals.received or any(code in (130, 143) for code in codes.values()):
+                signum = signals.received or max(code for code in codes.values() if code in (130, 143)) - 128
+                raise TrainingInterrupted(signum, "interrupted; each run saved its last completed step; the same "
+                                          "command continues them") from None
+            failed = {name: code for name, code in codes.items() if code}
+            if failed:
+                raise ValueError(f"training failed: {failed} (exit status per run; each said why above)")
+    return [Path(config.out) / "model.pt" for config in configs]
+
+
+def _train_run_process(config) -> None:
+    """One training process of :func:`train_runs`: one thread; an interruption or an error ends it
+    with an exit status (130 / 143, or 2 after one line naming the run) instead of a traceback."""
+    import sys
 
     import torch
 
-    context = multiprocessing.get_context("spawn")
-    with context.Pool(min(workers, len(configs)), initializer=torch.set_num_threads, initargs=(1,)) as pool:
-        return pool.map(train_run, configs)
+    from plnet_plugin.baseline.interruption import TrainingInterrupted
+    from plnet_plugin.cli import error_line
+
+    torch.set_num_threads(1)
+    try:
+        train_run(config)
+    except TrainingInterrupted as exc:
+        sys.exit(exc.exit_status)
+    except KeyboardInterrupt:
+        sys.exit(130)
+    except (ValueError, OSError) as exc:
+        print(f"{config.out}: error: {error_line(exc)}", file=sys.stderr)
+        sys.exit(2)
+
 
 #: the two methods, shown in this order: (column title, TrainConfig method preset, overrides). The
 #: baseline is Table 3's row (b): Monodepth2's sigmoid disparity head and L_ds with PLNet's summed
@@ -115,12 +169,11 @@ def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int
                                     method=method, prior_warmup=budget.prior_warmup)
                for _, method, overrides in METHODS}
     start = time.perf_counter()
-    checkpoints = train_runs(list(configs.values()), budget.workers)
+    weights = train_runs(list(configs.values()), budget.workers)
     seconds["train"] = time.perf_counter() - start
     for name, method, _ in METHODS:
-        checkpoint = checkpoints[list(configs).index(method)]
         start = time.perf_counter()
-        evaluation = evaluate_checkpoint(checkpoint, data, budget, progress, examples=examples,
+        evaluation = evaluate_checkpoint(weights[list(configs).index(method)], data, budget, progress, examples=examples,
                                          prior_cache=out / "pseudo_labels")
         seconds[f"eval_{method}"] = time.perf_counter() - start
         kept[name] = [attach_rays(ex, K) for ex in evaluation.pop("examples")]

@@ -2,14 +2,13 @@
 
 The point clouds need matplotlib (the ``plots`` extra); without it :func:`point_cloud_figure`
 returns None. The depth and deviation strips are drawn with OpenCV
-(:mod:`plnet_plugin.evaluation.report`).
+(:mod:`plnet_plugin.evaluation.figures`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import torch
 
 
@@ -20,6 +19,11 @@ def attach_rays(example: dict, K: torch.Tensor) -> dict:
     height, width = example["gt"].shape
     example["rays"] = pixel_rays(K.double()[None], height, width)[0].numpy()
     return example
+
+
+#: the two views of :func:`point_cloud_figure`: (horizontal axis, vertical axis, their names) per row
+VIEWS = ((0, 2, ("x", "z")), (2, 1, ("z", "y")))
+VIEW_LABELS = ("top view (x-z, from above)", "side view (z-y, from the right)")
 
 
 def point_cloud_figure(examples: dict[str, dict], path: Path) -> Path | None:
@@ -46,7 +50,7 @@ def point_cloud_figure(examples: dict[str, dict], path: Path) -> Path | None:
     fig, axes = plt.subplots(2, len(clouds), figsize=(3.2 * len(clouds), 6), squeeze=False)
     for column, (title, depth) in enumerate(clouds.items()):
         points = (rays * depth[None])[:, valid]
-        for row, (i, j, names) in enumerate(((0, 2, ("x", "z")), (2, 1, ("z", "y")))):
+        for row, (i, j, names) in enumerate(VIEWS):
             ax = axes[row, column]
             ax.scatter(points[i], points[j], c=colour, s=1.5, linewidths=0)
             ax.set_xlabel(f"{names[0]} (m)")
@@ -54,22 +58,15 @@ def point_cloud_figure(examples: dict[str, dict], path: Path) -> Path | None:
             if row == 1:
                 ax.invert_yaxis()
             ax.set_aspect("equal", adjustable="datalim")
-        axes[0, column].set_title(title, fontsize=9)
+        axes[0, column].set_title(title, fontsize=10)
+    for row, label in enumerate(VIEW_LABELS):
+        fig.text(0.005, 1 - (row + 0.5) / len(VIEWS), label, rotation=90, va="center", ha="left", fontsize=10)
     fig.suptitle(f"predicted point clouds (median-scaled), test image {first['name']}", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.025, 0, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def _titled(strip: np.ndarray, title: str) -> np.ndarray:
-    """A figure strip with a white title bar above it."""
-    import cv2
-
-    bar = np.full((18, strip.shape[1], 3), 255, dtype=np.uint8)
-    cv2.putText(bar, title, (4, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    return np.concatenate([bar, strip], axis=0)
 
 
 def demo_figures(examples: dict[str, list[dict]], folder: Path) -> list[Path]:
@@ -77,24 +74,24 @@ def demo_figures(examples: dict[str, list[dict]], folder: Path) -> list[Path]:
 
     Args:
         examples: ``{method: [evaluate_model example with rays, ...]}``; per kept test image,
-            one strip per method, in the dict's order (depth: RGB | depth | ground truth | error;
-            structure: plane / line deviation maps on the exact instances).
+            one row per method, in the dict's order, labelled on the left with the method and the
+            image (depth: RGB | depth | ground truth | error; structure: plane / line deviation
+            maps on the exact instances; :mod:`plnet_plugin.evaluation.figures`).
 
     Returns:
         The paths written (the point clouds only with matplotlib).
     """
-    from plnet_plugin.evaluation.figures import depth_figure, structure_figure, write_png
+    from plnet_plugin.evaluation.figures import depth_figure, labelled_rows, structure_figure, write_png
 
-    depth_rows, structure_rows = [], []
+    depth_rows, structure_rows, labels = [], [], []
     for i in range(min(len(v) for v in examples.values())):
         for name, kept in examples.items():
             ex = kept[i]
-            # the figure helpers write their titles into the image they get: hand them copies
-            depth_rows.append(_titled(depth_figure(ex["rgb"].copy(), ex["pred"], ex["gt"], ex["valid"]),
-                                      f"{name}: {ex['name']}"))
-            structure_rows.append(_titled(structure_figure(ex["rgb"].copy(), ex["plane_dev_exact"],
-                                                           ex["line_dev_exact"]), f"{name}: {ex['name']}"))
-    written = [write_png(folder / "demo_depth.png", np.concatenate(depth_rows, axis=0)),
-               write_png(folder / "demo_structure.png", np.concatenate(structure_rows, axis=0))]
+            depth_rows.append(depth_figure(ex["rgb"], ex["pred"], ex["gt"], ex["valid"]))
+            structure_rows.append(structure_figure(ex["rgb"], ex["plane_dev_exact"], ex["line_dev_exact"]))
+            scene, _, frame = ex["name"].rpartition("_")
+            labels.append([name, scene, f"frame {frame}"] if scene else [name, ex["name"]])
+    written = [write_png(folder / "demo_depth.png", labelled_rows(depth_rows, labels)),
+               write_png(folder / "demo_structure.png", labelled_rows(structure_rows, labels))]
     points = point_cloud_figure({name: kept[0] for name, kept in examples.items()}, folder / "demo_points.png")
     return written + ([points] if points is not None else [])

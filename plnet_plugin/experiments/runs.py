@@ -1,10 +1,11 @@
 """One experiment run: its data, its training config, the run cache, and its evaluation.
 
-A run's folder holds ``checkpoints/last.pt`` and ``done.json``, the config it was trained with
-(less :data:`DISPLAY_FIELDS`). :func:`train_run` keeps a finished run whose ``done.json`` equals
-the config asked for and trains anything else, so an interrupted experiment continues where it
-stopped and several processes can share one ``--work`` folder (each with other ``--rows`` or
-``--seeds``), the last one evaluating everything.
+A finished run's folder holds ``model.pt`` (the depth network's weights and config, no optimiser
+state) and ``done.json``, the config it was trained with (less :data:`DISPLAY_FIELDS`).
+:func:`train_run` keeps a finished run whose ``done.json`` equals the config asked for, resumes
+an interrupted one of the same config and trains anything else afresh, so an interrupted
+experiment continues where it stopped and several processes can share one ``--work`` folder
+(each with other ``--rows`` or ``--seeds``), the last one evaluating everything.
 
 The budget arguments are an :class:`~plnet_plugin.experiments.budget.AblationBudget` or a
 :class:`~plnet_plugin.experiments.budget.DemoBudget`.
@@ -14,6 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
+import sys
 from pathlib import Path
 
 import torch
@@ -64,18 +67,43 @@ def run_identity(config) -> dict:
 
 
 def train_run(config) -> Path:
-    """Train one config (or keep a finished run of the same config); returns its last checkpoint."""
+    """Train one config, or keep a finished run of the same config; returns its weights file.
+
+    A finished run keeps ``model.pt`` (:func:`~plnet_plugin.baseline.checkpoint.save_weights`:
+    the depth network and the config) and ``done.json``; its training checkpoints are deleted. A
+    run folder whose ``done.json`` records another config is trained afresh, and one interrupted
+    while training with this config (``config.yaml`` matches) is resumed from ``last.pt``. Each
+    case is said in one line on stderr.
+    """
+    from plnet_plugin.baseline.checkpoint import save_weights
+    from plnet_plugin.baseline.config import TrainConfig
+    from plnet_plugin.baseline.interruption import TrainingInterrupted
     from plnet_plugin.baseline.trainer import Trainer
 
     out = Path(config.out)
-    checkpoint = out / "checkpoints" / "last.pt"
-    done = out / "done.json"
+    weights, done, last = out / "model.pt", out / "done.json", out / "checkpoints" / "last.pt"
     identity = run_identity(config)
-    if done.is_file() and checkpoint.is_file() and json.loads(done.read_text()) == identity:
-        return checkpoint
-    Trainer(config).train()
+    stored = json.loads(done.read_text()) if done.is_file() else None
+    if stored == identity and weights.is_file():
+        print(f"{out}: finished run of the same config, reused", file=sys.stderr)
+        return weights
+    started = run_identity(TrainConfig.from_file(out / "config.yaml")) if (out / "config.yaml").is_file() else None
+    resume = last if started == identity and last.is_file() else None
+    if resume is not None:
+        print(f"{out}: resuming the interrupted run of the same config", file=sys.stderr)
+    elif stored is not None or started is not None:
+        differ = sorted(k for k in identity if (stored or started).get(k) != identity[k])
+        print(f"{out}: the run there has other settings ({', '.join(differ)}); training afresh", file=sys.stderr)
+    done.unlink(missing_ok=True)
+    try:
+        Trainer(config, resume=resume, overwrite=resume is None).train()
+    except TrainingInterrupted as exc:
+        raise TrainingInterrupted(exc.signum, f"interrupted at step {exc.step}; checkpoint saved; the same command "
+                                  f"continues the run in {out}", exc.step) from None
+    save_weights(last, weights)
+    shutil.rmtree(out / "checkpoints")
     done.write_text(json.dumps(identity, indent=1) + "\n")
-    return checkpoint
+    return weights
 
 
 def test_dataset(data: Path, budget):
