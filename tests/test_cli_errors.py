@@ -190,6 +190,8 @@ def test_eval_skip_bad_scores_the_readable_images(files, checkpoint, capsys):  #
     ("train", ["--out", "{file}", "--data", "{empty}"], "is a file, expected a run folder"),
     ("train", ["--steps", "-1"], "max_steps must be >= 0"),
     ("train", ["--config", "{missing}"], "not found"),
+    ("train", ["--config", "{empty}"], "is a folder, expected a .yaml or .json file"),
+    ("train", ["--resume", "{empty}", "--data", "{empty}"], "is a folder, expected a checkpoint file"),
 ])
 def test_demo_ablate_and_train_bad_input_is_one_line(command, argv, needle, files, capsys):
     values = {**files, "missing": files["out"].parent / "missing.yaml"}

@@ -50,7 +50,8 @@ def test_two_process_ddp_run(tmp_path):
 @pytest.mark.slow
 def test_sigterm_under_ddp_saves_once_and_every_rank_exits(tmp_path):
     import signal
-    import time
+
+    from test_train_safety import wait_for_steps
 
     data = write_tiny_video(tmp_path / "video", frames=10)
     run = tmp_path / "run"
@@ -61,10 +62,7 @@ def test_sigterm_under_ddp_saves_once_and_every_rank_exits(tmp_path):
            "--device", "cpu", "--no-progress", "--log-every", "1", "--out", str(run)]
     child = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     metrics = run / "metrics.jsonl"
-    deadline = time.monotonic() + 240
-    while not (metrics.is_file() and len(metrics.read_text().splitlines()) >= 3):
-        assert child.poll() is None and time.monotonic() < deadline, child.stdout.read()
-        time.sleep(0.1)
+    wait_for_steps(child, metrics, 3)
     child.send_signal(signal.SIGTERM)  # torchrun passes it on to both ranks
     output, _ = child.communicate(timeout=120)
     step = load_checkpoint(run / "checkpoints" / "last.pt")["step"]

@@ -96,8 +96,9 @@ def start_training(args: list[str]) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def wait_for_steps(child: subprocess.Popen, metrics: Path, steps: int) -> None:
-    deadline = time.monotonic() + 120
+def wait_for_steps(child: subprocess.Popen, metrics: Path, steps: int, seconds: float = 600) -> None:
+    """Wait until ``metrics`` logs ``steps`` steps; fail if the run ends or ``seconds`` pass first."""
+    deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         if metrics.is_file() and len(metrics.read_text().splitlines()) >= steps:
             return

@@ -8,10 +8,10 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from test_train_safety import wait_for_steps
 from test_trainer import HEIGHT, WIDTH, write_tiny_video
 
 from plnet_plugin.baseline.checkpoint import load_checkpoint
@@ -69,12 +69,7 @@ def test_sigkill_mid_run_leaves_a_valid_checkpoint_and_resume_finishes(tmp_path)
               "--save-every", "1", "--log-every", "1", "--out", str(run)]
     child = run_cli([*common, "--max-steps", "200"])
     metrics = run / "metrics.jsonl"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if metrics.is_file() and len(metrics.read_text().splitlines()) >= 3:
-            break
-        assert child.poll() is None, child.stdout.read()
-        time.sleep(0.05)
+    wait_for_steps(child, metrics, 3)
     child.send_signal(signal.SIGKILL)
     child.wait()
     assert child.returncode == -signal.SIGKILL

@@ -217,6 +217,8 @@ class TrainConfig:
     def from_file(cls, path: str | Path) -> "TrainConfig":
         """Read a ``.yaml``/``.yml`` or ``.json`` file holding a mapping of field names."""
         path = Path(path)
+        if path.is_dir():
+            raise ValueError(f"config file {str(path)!r} is a folder, expected a .yaml or .json file")
         if not path.is_file():
             raise FileNotFoundError(f"config file {str(path)!r} not found")
         text = path.read_text()

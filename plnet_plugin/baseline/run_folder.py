@@ -44,6 +44,8 @@ def check_run_folder(out: Path, resume: Path | None, overwrite: bool) -> None:
     if resume is not None and overwrite:
         raise ValueError("--resume continues the run in --out and --overwrite deletes it: give one of them")
     if resume is not None:
+        if resume.is_dir():
+            raise CheckpointError(f"--resume {str(resume)!r} is a folder, expected a checkpoint file")
         if not resume.is_file():
             raise CheckpointError(f"checkpoint {str(resume)!r} to resume from not found")
         return
