@@ -128,13 +128,14 @@ def test_a_signal_saves_last_pt_at_the_current_step_and_resume_continues(tmp_pat
 
 def test_first_use_render_says_what_where_and_how_many(tmp_path, monkeypatch, capsys):
     from plnet_plugin.baseline import dataset
+    from plnet_plugin.baseline.config import TrainConfig
 
-    monkeypatch.setattr(dataset, "DEFAULT_SYNTHETIC", {"split": "train", "scenes": 2, "frames": 3, "height": 12,
-                                                       "width": 16})
-    dataset.render_default_set(tmp_path / "cache", progress=False)
+    monkeypatch.setattr(dataset, "DEFAULT_SYNTHETIC", {"scenes": 2, "frames": 3, "camera": "walk"})
+    config = TrainConfig(height=32, width=32, progress=False)
+    dataset.render_default_set(tmp_path / "cache", config)
     err = capsys.readouterr().err
-    assert "rendering the synthetic training set once: 2 of 2 scenes x 3 frames at 12x16 (6 frames to render)" in err
+    assert "rendering the synthetic training set once: 2 of 2 scenes x 3 frames at 32x32 (6 frames to render)" in err
     assert str(tmp_path / "cache") in err and "PLNET_CACHE" in err
     assert sorted(p.name for p in (tmp_path / "cache" / "train").iterdir()) == ["scene_0000", "scene_0001"]
-    dataset.render_default_set(tmp_path / "cache", progress=False)
+    dataset.render_default_set(tmp_path / "cache", config)
     assert capsys.readouterr().err == ""  # complete: nothing to say, nothing rendered
