@@ -33,10 +33,10 @@ def test_table_marks_the_direction_of_each_change():
 
 
 @pytest.mark.slow
-def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capsys):
+def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capfd):
     out = tmp_path / "demo"
     assert cli.main(["demo", "--out", str(out), *TINY]) == 0
-    printed = capsys.readouterr().out
+    printed = capfd.readouterr().out
     assert "| depth | AbsRel |" in printed and "flatness (exact)" in printed
     report = json.loads((out / "demo.json").read_text())
     assert set(report["results"]) == {"baseline", "PLNet", demo.REFERENCE}
@@ -54,7 +54,7 @@ def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capsys):
     before = {method: path.stat().st_mtime_ns for method, path in weights.items()}
     assert cli.main(["demo", "--out", str(out), *TINY[:-1]]) == 0  # progress bars on this time
     assert {m: p.stat().st_mtime_ns for m, p in weights.items()} == before  # same config: reused, not retrained
-    assert capsys.readouterr().err.count("finished run of the same config, reused") == 2
+    assert capfd.readouterr().err.count("finished run of the same config, reused") == 2
     assert cli.main(["demo", "--out", str(out), *TINY, "--lr", "2e-4"]) == 0
     assert all(p.stat().st_mtime_ns != before[m] for m, p in weights.items())  # another config: retrained
-    assert "other settings (lr); training afresh" in capsys.readouterr().err
+    assert "other settings (lr); training afresh" in capfd.readouterr().err
