@@ -17,6 +17,7 @@ from torch import nn
 from plnet_plugin.baseline.encoder import ResnetEncoder
 from plnet_plugin.baseline.view_synthesis import (
     invert_transform,
+    relative_motion,
     transformation_from_parameters,
 )
 
@@ -82,3 +83,18 @@ class PoseNet(nn.Module):
         if a_before_b:
             return self(image_a, image_b)
         return invert_transform(self(image_b, image_a))
+
+
+def pose_scalars(cam_to_world: torch.Tensor, predicted: torch.Tensor) -> dict[str, float]:
+    """Errors of predicted target-to-source motions (B, S, 4, 4) against the data's camera poses
+    (B, F, 4, 4): mean rotation error and translation-direction error in degrees
+    (:func:`plnet_plugin.metrics.pose_errors`) and the median ratio of predicted to true
+    translation length (the scale the pose network has settled on)."""
+    from plnet_plugin.metrics.pose import pose_errors
+
+    true = relative_motion(cam_to_world.float()).flatten(0, 1).detach().cpu()
+    pred = predicted.detach().float().flatten(0, 1).cpu()
+    errors = pose_errors(true, pred)
+    scale = pred[:, :3, 3].norm(dim=1) / true[:, :3, 3].norm(dim=1).clamp_min(1e-9)
+    return {"pose/rot_err_deg": errors["mean_rot_deg"], "pose/t_err_deg": errors["mean_t_deg"],
+            "pose/t_scale": float(scale.median())}

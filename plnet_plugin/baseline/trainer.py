@@ -45,39 +45,36 @@ from plnet_plugin.baseline.checkpoint import (
 )
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.dataset import build_dataset
-from plnet_plugin.baseline.interruption import StopSignals, agree_to_stop, next_batch, stop_error
+from plnet_plugin.baseline.interruption import (
+    StopSignals,
+    agree_to_stop,
+    next_batch,
+    stop_error,
+)
 from plnet_plugin.baseline.model import build_sfm_model
 from plnet_plugin.baseline.plugins import (
     PrepareSample,
     make_plugin_manager,
     plugin_names,
 )
+from plnet_plugin.baseline.pose import pose_scalars
 from plnet_plugin.baseline.run_folder import (
     check_run_folder,
     clear_run_folder,
     prune_step_checkpoints,
     remove_stale_temporaries,
 )
-from plnet_plugin.baseline.runtime import all_ranks_reduce, init_distributed, on_main_first, resolve_device, wrap_ddp
+from plnet_plugin.baseline.runtime import (
+    all_ranks_reduce,
+    init_distributed,
+    on_main_first,
+    resolve_device,
+    wrap_ddp,
+)
 from plnet_plugin.baseline.sampler import ResumableSampler, seed_worker
 from plnet_plugin.baseline.sinks import RunLog
 from plnet_plugin.baseline.view_synthesis import relative_motion, warp_source
 from plnet_plugin.geometry import pixel_rays
-
-
-def pose_scalars(cam_to_world: torch.Tensor, predicted: torch.Tensor) -> dict[str, float]:
-    """Errors of predicted target-to-source motions (B, S, 4, 4) against the data's camera poses
-    (B, F, 4, 4): mean rotation error and translation-direction error in degrees
-    (:func:`plnet_plugin.metrics.pose_errors`) and the median ratio of predicted to true
-    translation length (the scale the pose network has settled on)."""
-    from plnet_plugin.metrics.pose import pose_errors
-
-    true = relative_motion(cam_to_world.float()).flatten(0, 1).detach().cpu()
-    pred = predicted.detach().float().flatten(0, 1).cpu()
-    errors = pose_errors(true, pred)
-    scale = pred[:, :3, 3].norm(dim=1) / true[:, :3, 3].norm(dim=1).clamp_min(1e-9)
-    return {"pose/rot_err_deg": errors["mean_rot_deg"], "pose/t_err_deg": errors["mean_t_deg"],
-            "pose/t_scale": float(scale.median())}
 
 
 class NonFiniteLossError(RuntimeError):
