@@ -18,6 +18,7 @@ from plnet_plugin.baseline.checkpoint import (
 )
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.hookspec import hookimpl
+from plnet_plugin.baseline.pose import pose_scalars
 from plnet_plugin.baseline.sampler import ResumableSampler
 from plnet_plugin.baseline.trainer import NonFiniteLossError, Trainer
 
@@ -236,7 +237,6 @@ def test_ground_truth_pose_replaces_the_pose_net_and_warps_the_target_back(tmp_p
 def test_ground_truth_depth_drives_the_warp_and_only_the_pose_net_learns(tmp_path):
     """depth='gt': the warp uses the rendered depth (not the depth net's), and the logged pose errors
     are those of the pose net's motion against the rendered cameras."""
-    from plnet_plugin.baseline.trainer import pose_scalars
     from plnet_plugin.baseline.view_synthesis import relative_motion
     from plnet_plugin.data.synthetic.writer import write_synthetic_dataset
 
@@ -304,3 +304,36 @@ def test_plnet_train_without_data_renders_the_walking_camera_at_the_training_siz
     meta = json.loads((root / "train" / "scene_0000" / "scene.json").read_text())
     assert (meta["camera"], meta["height"], meta["width"], meta["frames"]) == ("walk", 32, 64, 12)
     assert len(ds) == 2 and ds[0]["color"].shape == (3, 3, 32, 64)
+
+
+def test_pose_refinement_warps_with_the_aligned_motion_and_teaches_it_to_the_pose_net(tmp_path):
+    """pose_refine: the warp uses the pose net's motion after direct alignment on the current depth
+    (here the rendered one), which is closer to the rendered motion than the untrained network's;
+    L_pose trains the pose net towards it and no gradient reaches the refined motion. Off (0), the
+    network's motion is used as it is and there is no L_pose."""
+    from plnet_plugin.data.synthetic.writer import write_synthetic_dataset
+
+    write_synthetic_dataset(tmp_path / "synth", "train", scenes=1, frames=12, height=64, width=96, progress=False,
+                            camera="walk")
+    cfg = tiny_config(tmp_path, tmp_path / "synth", width=96, frame_step=3, batch_size=2, depth="gt", pose_refine=5)
+    trainer = Trainer(cfg)
+    batch = trainer.to_device(next(iter(trainer.make_loader(0, 0))))
+    _, terms, outputs = trainer.compute_losses(batch)
+    used, network = outputs[0]["poses"], outputs[0]["network_poses"]
+    assert not used.requires_grad and network.requires_grad
+    net_errors = pose_scalars(batch["pose_gt"], network)
+    used_errors = pose_scalars(batch["pose_gt"], used)
+    # the walking camera barely turns: the translation's direction is what the network gets wrong
+    assert used_errors["pose/t_err_deg"] < min(15.0, 0.25 * net_errors["pose/t_err_deg"]), (used_errors, net_errors)
+    assert used_errors["pose/rot_err_deg"] < 0.4, used_errors
+    terms["L_pose"].backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in trainer.model.pose.parameters())
+    scalars = trainer.train_step(next(iter(trainer.make_loader(0, 1))))
+    assert {"loss/L_pose", "pose/t_err_deg", "pose_net/t_err_deg"} <= set(scalars)
+
+    plain = Trainer(tiny_config(tmp_path, tmp_path / "synth", width=96, frame_step=3, batch_size=2, depth="gt",
+                                pose_refine=0, out=str(tmp_path / "plain")))
+    _, terms, outputs = plain.compute_losses(batch)
+    assert "L_pose" not in terms and "network_poses" not in outputs[0] and outputs[0]["poses"].requires_grad
+    with pytest.raises(ValueError, match="pose_refine"):
+        TrainConfig(pose_refine=-1).resolve()

@@ -48,14 +48,16 @@ METHOD_PRESETS: dict[str, dict[str, Any]] = {
 DATASET_PRESETS: dict[str, dict[str, Any]] = {
     # the paper's schedule and Monodepth2's pose path
     "nyu": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 10,
-            "normalise_depth": False, "pose_translation_scale": 0.01, "prior_warmup": 0},
+            "normalise_depth": False, "pose_translation_scale": 0.01, "pose_refine": 0, "prior_warmup": 0},
     "folder": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 1,
-               "normalise_depth": False, "pose_translation_scale": 0.01, "prior_warmup": 0},
+               "normalise_depth": False, "pose_translation_scale": 0.01, "pose_refine": 0, "prior_warmup": 0},
     # from scratch on 2 CPU cores: 96x128, the walking camera at k = 5 (about 4 px of flow, nearly
-    # all of it translation), a pose path whose scale cannot lag the depth's, and a warm-up of
-    # L_pc / L_lc over the first half of 1000 steps (docs/self_supervised.md)
-    "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 5, "max_steps": 1000, "lr_decay_epochs": [],
-                  "frame_step": 5, "normalise_depth": True, "pose_translation_scale": 0.1, "prior_warmup": 500},
+    # all of it translation), a pose path whose scale cannot lag the depth's, the pose network's
+    # motion refined by direct alignment, and a warm-up of L_pc / L_lc over the first half of
+    # 1200 steps (docs/self_supervised.md)
+    "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 6, "max_steps": 1200, "lr_decay_epochs": [],
+                  "frame_step": 5, "normalise_depth": True, "pose_translation_scale": 0.1, "pose_refine": 5,
+                  "prior_warmup": 600},
 }
 
 
@@ -97,6 +99,9 @@ class TrainConfig:
                                               "network only; dataset preset: synthetic on, nyu/folder off as the paper)")
     pose_translation_scale: float | None = _opt(None, "pose decoder: translation per unit of raw output (dataset "
                                                       "preset: synthetic 0.1, nyu/folder 0.01 as Monodepth2)")
+    pose_refine: int | None = _opt(None, "Gauss-Newton iterations per pyramid level of direct photometric alignment "
+                                         "that refine the pose network's motion on the current depth before the warp "
+                                         "(0 = off, the paper; dataset preset: synthetic 5, nyu/folder 0)")
     depth: str = _opt("net", "depth for view synthesis: the depth network, or the data's ground-truth depth "
                              "(synthetic data; a control in which only the pose network learns)", DEPTH_SOURCES)
     # losses
@@ -192,6 +197,8 @@ class TrainConfig:
             raise ValueError("depth='gt' with pose='gt' leaves nothing to learn from the photometric loss")
         if self.pose_translation_scale is not None and not self.pose_translation_scale > 0:
             raise ValueError(f"pose_translation_scale must be > 0, got {self.pose_translation_scale}")
+        if self.pose_refine is not None and self.pose_refine < 0:
+            raise ValueError(f"pose_refine must be >= 0, got {self.pose_refine}")
         if self.keep_checkpoints is not None and self.keep_checkpoints < 0:
             raise ValueError(f"keep_checkpoints must be >= 0, got {self.keep_checkpoints}")
         if self.prior_warmup is not None and self.prior_warmup < 0:

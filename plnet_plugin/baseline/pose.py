@@ -85,16 +85,17 @@ class PoseNet(nn.Module):
         return invert_transform(self(image_b, image_a))
 
 
-def pose_scalars(cam_to_world: torch.Tensor, predicted: torch.Tensor) -> dict[str, float]:
+def pose_scalars(cam_to_world: torch.Tensor, predicted: torch.Tensor, prefix: str = "pose") -> dict[str, float]:
     """Errors of predicted target-to-source motions (B, S, 4, 4) against the data's camera poses
     (B, F, 4, 4): mean rotation error and translation-direction error in degrees
     (:func:`plnet_plugin.metrics.pose_errors`) and the median ratio of predicted to true
-    translation length (the scale the pose network has settled on)."""
+    translation length (the scale the pose network has settled on), named
+    ``PREFIX/rot_err_deg``, ``PREFIX/t_err_deg`` and ``PREFIX/t_scale``."""
     from plnet_plugin.metrics.pose import pose_errors
 
     true = relative_motion(cam_to_world.float()).flatten(0, 1).detach().cpu()
     pred = predicted.detach().float().flatten(0, 1).cpu()
     errors = pose_errors(true, pred)
     scale = pred[:, :3, 3].norm(dim=1) / true[:, :3, 3].norm(dim=1).clamp_min(1e-9)
-    return {"pose/rot_err_deg": errors["mean_rot_deg"], "pose/t_err_deg": errors["mean_t_deg"],
-            "pose/t_scale": float(scale.median())}
+    return {f"{prefix}/rot_err_deg": errors["mean_rot_deg"], f"{prefix}/t_err_deg": errors["mean_t_deg"],
+            f"{prefix}/t_scale": float(scale.median())}

@@ -45,6 +45,7 @@ from plnet_plugin.baseline.checkpoint import (
 )
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.dataset import build_dataset
+from plnet_plugin.baseline.direct_alignment import motion_distillation, refine_poses
 from plnet_plugin.baseline.interruption import (
     StopSignals,
     agree_to_stop,
@@ -255,21 +256,29 @@ class Trainer:
                 raise ValueError("depth='gt' needs 'depth_gt' in the batch")
             true_depth = batch["depth_gt"].float()
         rays = pixel_rays(K, H, W)
-        terms: dict[str, torch.Tensor] = {}
         outputs: dict[int, dict] = {}
+        depths, warp_depths = {}, {}
         for s in cfg.scales:
-            head = heads[s]
-            depth = true_depth if cfg.depth == "gt" else head["depth"]
+            depth = true_depth if cfg.depth == "gt" else heads[s]["depth"]
             if depth.shape[-2:] != (H, W):
                 depth = F.interpolate(depth, (H, W), mode="bilinear", align_corners=False)
-            warp_depth = depth
+            depths[s] = warp_depths[s] = depth
             if cfg.normalise_depth and cfg.pose == "net":
-                warp_depth = depth / depth.mean(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
+                warp_depths[s] = depth / depth.mean(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
+        terms: dict[str, torch.Tensor] = {}
+        if cfg.pose == "net" and cfg.pose_refine:
+            refined = refine_poses(target, sources, warp_depths[cfg.scales[0]], poses, K, cfg.pose_refine)
+            terms["L_pose"] = motion_distillation(poses, refined, cfg.pose_translation_scale)
+            network_poses, poses = poses, refined
+        for s in cfg.scales:
+            head, depth, warp_depth = heads[s], depths[s], warp_depths[s]
             warped, _ = warp_source(
                 sources.flatten(0, 1), warp_depth.repeat_interleave(S, 0), poses.flatten(0, 1), K.repeat_interleave(S, 0)
             )
             out = {"head": head, "depth": depth, "rays": rays, "points": depth * rays,
                    "warped": warped.view(B, S, *warped.shape[1:]), "poses": poses, "K": K}
+            if "L_pose" in terms:
+                out["network_poses"] = network_poses
             hook.plnet_after_geometry(outputs=out, batch=batch, scale=s, config=cfg)
             image_s = target if head["disp"].shape[-2:] == (H, W) else F.interpolate(target, head["disp"].shape[-2:], mode="area")
             scale_terms: dict[str, torch.Tensor] = {}
@@ -336,7 +345,10 @@ class Trainer:
             self.scheduler.step()
         self.step += 1
         if self.cfg.pose == "net" and "pose_gt" in batch:
-            scalars.update(pose_scalars(batch["pose_gt"], outputs[self.cfg.scales[0]]["poses"]))
+            first = outputs[self.cfg.scales[0]]
+            scalars.update(pose_scalars(batch["pose_gt"], first["poses"]))
+            if "network_poses" in first:
+                scalars.update(pose_scalars(batch["pose_gt"], first["network_poses"], prefix="pose_net"))
         self._last_images = {"color": batch["color"][:, 0].detach().cpu(), "depth": outputs[self.cfg.scales[0]]["depth"].detach().cpu()}
         scalars["nonfinite_skipped"] = float(self.nonfinite_total)
         return scalars
