@@ -133,6 +133,8 @@ def test_budget_rejects_bad_values():
         AblationBudget(disparity_range=(10.0, 0.1))
     with pytest.raises(ValueError, match="prior_warmup"):
         AblationBudget(prior_warmup=-5)
+    with pytest.raises(ValueError, match="pose_refine"):
+        AblationBudget(pose_refine=-1)
     with pytest.raises(ValueError, match="rows"):
         ablation.run_ablation(AblationBudget(), None, None, rows=("z",))
     with pytest.raises(ValueError, match="width"):
@@ -151,12 +153,12 @@ def test_plnet_ablate_records_the_command_as_typed(monkeypatch, capsys):
     monkeypatch.setattr(ablation, "run_ablation", run_ablation)
     assert cli.main(["ablate", "--steps", "3", "--rows", "b", "l", "--note", "two words", "--no-progress"]) == 0
     assert cli.main(["ablate", "--steps", "3", "--camera", "handheld", "--no-normalise-depth",
-                     "--pose-translation-scale", "0.01", "--name", "ablation_selfsup"]) == 0
+                     "--pose-translation-scale", "0.01", "--pose-refine", "0", "--name", "ablation_selfsup"]) == 0
     (budget, rows, command, note, name), second = calls
     assert command == "plnet ablate --steps 3 --rows b l --note 'two words' --no-progress"
     assert (budget.steps, rows, note, name, budget.camera) == (3, ("b", "l"), "two words", "ablation_synthetic", "walk")
-    assert (second[0].camera, second[0].normalise_depth, second[0].pose_translation_scale, second[4]) == (
-        "handheld", False, 0.01, "ablation_selfsup")
+    assert (budget.pose_refine, second[0].camera, second[0].normalise_depth, second[0].pose_translation_scale,
+            second[0].pose_refine, second[4]) == (None, "handheld", False, 0.01, 0, "ablation_selfsup")
 
 
 @pytest.mark.slow
@@ -197,7 +199,7 @@ def test_row_l_is_plnet_train_with_its_synthetic_defaults_and_the_pose_path_is_a
     ignore = set(DISPLAY_FIELDS) | {"data", "out", "epochs"}
     differ = {k for k, v in row.to_dict().items() if k not in ignore and v != getattr(default, k)}
     assert differ == set(), differ
-    assert (row.normalise_depth, row.pose_translation_scale, row.frame_step) == (True, 0.1, 5)
-    paper = AblationBudget(steps=7, seeds=(1,), normalise_depth=False, pose_translation_scale=0.01)
+    assert (row.normalise_depth, row.pose_translation_scale, row.pose_refine, row.frame_step) == (True, 0.1, 5, 5)
+    paper = AblationBudget(steps=7, seeds=(1,), normalise_depth=False, pose_translation_scale=0.01, pose_refine=0)
     cfg = ablation.row_config("b", 1, paper, tmp_path, tmp_path / "b", progress=False)
-    assert (cfg.normalise_depth, cfg.pose_translation_scale) == (False, 0.01)
+    assert (cfg.normalise_depth, cfg.pose_translation_scale, cfg.pose_refine) == (False, 0.01, 0)

@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pose-translation-scale", type=positive_float, default=None,
                         help="pose decoder translation per unit of raw output (default: the synthetic preset, 0.1; "
                              "Monodepth2: 0.01)")
+    parser.add_argument("--pose-refine", type=int, default=None,
+                        help="Gauss-Newton iterations per level of direct alignment refining the pose network's "
+                             "motion (default: the synthetic preset, 5; 0: off, Monodepth2's)")
     parser.add_argument("--name", default="ablation_synthetic",
                         help="file name stem of the results: NAME.json, NAME.md, NAME_points.png")
     parser.add_argument("--note", default="", help="a remark stored with the results, e.g. 'smoke run' (default: none)")
@@ -54,7 +57,8 @@ def main(args: argparse.Namespace) -> int:
 
     budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
                             device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
-                            normalise_depth=args.normalise_depth, pose_translation_scale=args.pose_translation_scale)
+                            normalise_depth=args.normalise_depth, pose_translation_scale=args.pose_translation_scale,
+                            pose_refine=args.pose_refine)
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
                           getattr(args, "command_line", ""), args.note, args.name)
     for protocol in PROTOCOLS:

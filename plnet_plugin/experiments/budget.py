@@ -38,6 +38,9 @@ def check_budget(budget) -> None:
     scale = getattr(budget, "pose_translation_scale", None)
     if scale is not None and not scale > 0:
         raise ValueError(f"pose_translation_scale must be > 0, got {scale!r}")
+    refine = getattr(budget, "pose_refine", None)
+    if refine is not None and refine < 0:
+        raise ValueError(f"pose_refine must be >= 0, got {refine!r}")
     if budget.camera not in CAMERA_MOTIONS:
         raise ValueError(f"camera must be one of {tuple(CAMERA_MOTIONS)}, got {budget.camera!r}")
     if budget.frame_step is not None and budget.frame_step < 1:
@@ -83,10 +86,9 @@ class AblationBudget:
         device: ``cpu``, ``cuda`` or ``auto``.
         prior_warmup: ``TrainConfig.prior_warmup`` of the rows with L_pc or L_lc (0 = the paper:
             the consistency terms are on from the first step); the other rows are unaffected.
-        normalise_depth, pose_translation_scale: the pose-network path of every run
-            (``TrainConfig`` fields; None: the synthetic preset, a normalised warp and 0.1;
-            ``False`` and 0.01 are Monodepth2's, with which the runs before the walking camera
-            were trained).
+        normalise_depth, pose_translation_scale, pose_refine: the pose-network path of every run
+            (``TrainConfig`` fields; None: the synthetic preset, a normalised warp, 0.1 and 5
+            iterations of direct alignment; ``False``, 0.01 and 0 are Monodepth2's).
         plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
             ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
             L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
@@ -113,6 +115,7 @@ class AblationBudget:
     plugins: tuple[str, ...] = ()
     normalise_depth: bool | None = None
     pose_translation_scale: float | None = None
+    pose_refine: int | None = None
 
     def __post_init__(self) -> None:
         check_budget(self)

@@ -49,7 +49,7 @@ def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, prog
               "lr_decay_epochs": [], "seed": seed, "device": budget.device, "progress": progress,
               "save_every": max(1, budget.steps // 4), "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step,
               "pose": budget.pose, "plugins": list(plugins)}
-    for name in ("normalise_depth", "pose_translation_scale"):
+    for name in ("normalise_depth", "pose_translation_scale", "pose_refine"):
         if getattr(budget, name, None) is not None:
             values[name] = getattr(budget, name)
     values.update(overrides)
