@@ -117,3 +117,5 @@ def test_bad_arguments_are_named():
         refine_motion(image, image, torch.ones(1, 1, 4, 4), torch.eye(4)[None], K)
     with pytest.raises(ValueError, match="iterations"):
         refine_motion(image, image, torch.ones(1, 1, 8, 8), torch.eye(4)[None], K, iterations=-1)
+    with pytest.raises(ValueError, match="blur_sigma"):
+        refine_motion(image, image, torch.ones(1, 1, 8, 8), torch.eye(4)[None], K, blur_sigma=-1.0)

@@ -29,9 +29,6 @@ from plnet_plugin.geometry import scale_intrinsics
 
 #: forward-difference step of the six motion parameters (radians, depth units)
 _FD_STEP = 1e-3
-#: std (pixels of each level) of the Gaussian blur that widens the basin of convergence; the
-#: rendered and indoor images are mostly flat colour, whose gradient is nonzero only at edges
-_BLUR_SIGMA = 1.0
 #: the grey-level residual that a pixel warped out of the source image counts as when the first
 #: guess is chosen: far above the 0.01-0.03 of a matched pixel, so a guess that moves the view
 #: away loses to the identity
@@ -60,9 +57,12 @@ def _residuals(
     return (warped - target).flatten(1), (inside & (depth[:, 0] > 0)).flatten(1)
 
 
-def _level(image: torch.Tensor, size: tuple[int, int], blur: bool) -> torch.Tensor:
+def _level(image: torch.Tensor, size: tuple[int, int], sigma: float) -> torch.Tensor:
     out = F.interpolate(image, size, mode="area") if tuple(image.shape[-2:]) != size else image
-    return gaussian_blur2d(out, (7, 7), (_BLUR_SIGMA, _BLUR_SIGMA), border_type="replicate") if blur else out
+    if sigma <= 0:
+        return out
+    kernel = 2 * int(3 * sigma) + 1
+    return gaussian_blur2d(out, (kernel, kernel), (sigma, sigma), border_type="replicate")
 
 
 def _huber_threshold(r: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -91,6 +91,7 @@ def refine_motion(
     levels: Sequence[int] = (4, 2, 1),
     iterations: int = 5,
     damping: float = 1e-3,
+    blur_sigma: float = 1.0,
 ) -> torch.Tensor:
     """Refine target-to-source motions by direct photometric alignment (no gradient).
 
@@ -110,6 +111,9 @@ def refine_motion(
         levels: downsampling factors, coarse to fine (default 1/4, 1/2, full resolution).
         iterations: Gauss-Newton iterations per level (0 returns ``T_init``).
         damping: initial Levenberg-Marquardt damping.
+        blur_sigma: std in pixels of each level of the Gaussian blur applied to both images
+            (0: none). Rendered and indoor images are mostly flat colour, whose gradient is
+            nonzero only at edges; the blur spreads it and widens the basin of convergence.
 
     Returns:
         (N, 4, 4) refined motions, float32 like the inputs, detached.
@@ -132,8 +136,9 @@ def refine_motion(
             f"expected target/source (N,3,H,W), depth (N,1,H,W), T_init (N,4,4), K (N,3,3); got "
             f"{tuple(target.shape)}, {tuple(source.shape)}, {tuple(depth.shape)}, {tuple(T_init.shape)}, {tuple(K.shape)}"
         )
-    if iterations < 0 or damping <= 0 or any(int(f) < 1 for f in levels):
-        raise ValueError(f"iterations must be >= 0, damping > 0 and levels >= 1, got {iterations}, {damping}, {levels}")
+    if iterations < 0 or damping <= 0 or blur_sigma < 0 or any(int(f) < 1 for f in levels):
+        raise ValueError(f"iterations must be >= 0, damping > 0, blur_sigma >= 0 and levels >= 1, got "
+                         f"{iterations}, {damping}, {blur_sigma}, {levels}")
     with torch.no_grad():
         T = T_init.detach().float().clone()
         if iterations == 0:
@@ -145,7 +150,7 @@ def refine_motion(
         perturb = _twist_transforms(basis)  # (6, 4, 4)
         for factor in levels:
             h, w = max(H // int(factor), 1), max(W // int(factor), 1)
-            t_l, s_l = _level(gray_t, (h, w), True), _level(gray_s, (h, w), True)
+            t_l, s_l = _level(gray_t, (h, w), blur_sigma), _level(gray_s, (h, w), blur_sigma)
             d_l = F.interpolate(depth, (h, w), mode="bilinear", align_corners=False) if (h, w) != (H, W) else depth
             K_l = scale_intrinsics(K, w / W, h / H)
             if factor == levels[0]:
