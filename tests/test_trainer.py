@@ -46,10 +46,13 @@ def write_tiny_video(root: Path, frames: int = 8, shift: int = 2, seed: int = 0)
 
 
 def tiny_config(tmp_path: Path, data: Path, **overrides) -> TrainConfig:
+    """A few steps on ``data`` at 64x64. The pose network's motion is used as it is
+    (``pose_refine=0``): the loss terms are checked against their functions, and the refinement,
+    which adds ``L_pose``, has its own tests."""
     values = {
         "dataset": "synthetic", "data": str(data), "height": HEIGHT, "width": WIDTH, "frame_step": 1, "batch_size": 2,
         "max_steps": 4, "out": str(tmp_path / "run"), "progress": False, "save_every": 100, "log_every": 1,
-        "augment": True, "method": "baseline", "seed": 0, "device": "cpu", "prior_warmup": 0,
+        "augment": True, "method": "baseline", "seed": 0, "device": "cpu", "prior_warmup": 0, "pose_refine": 0,
     }
     values.update(overrides)
     return TrainConfig(**values)
