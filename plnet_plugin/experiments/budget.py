@@ -125,10 +125,11 @@ class AblationBudget:
 class DemoBudget:
     """The budget of ``plnet demo``: one seed, the ablation's train split and eight test rooms.
 
-    The defaults warp with the rendered camera motion (``pose="gt"``): from scratch on 2 CPU cores
-    the pose network does not learn the motion within the demo's minutes
-    (docs/self_supervised.md), and with the true motion both methods learn depth in a few hundred
-    steps. docs/experiments.md gives the measured time of the defaults.
+    The defaults warp with the rendered camera motion (``pose="gt"``): with the pose network and
+    direct alignment, depth from scratch takes the synthetic preset's 1200 steps, half an hour or
+    more on 2 CPU cores (docs/self_supervised.md), while with the true motion both methods learn
+    depth in the 800 steps that fit the demo's minutes. docs/experiments.md gives the measured
+    time of the defaults.
 
     Attributes:
         steps: optimiser steps per method.

@@ -153,7 +153,7 @@ def format_table(results: dict[str, dict]) -> str:
 
 def demo_title(budget: DemoBudget) -> str:
     """The title printed above the table: what was trained, and with which camera motion."""
-    motion = ("the rendered camera motion (--pose gt, a control: docs/experiments.md has the pose-network runs)"
+    motion = ("the rendered camera motion (--pose gt; the pose-network runs: docs/self_supervised.md)"
               if budget.pose == "gt" else "the pose network (self-supervised)")
     return f"plnet demo: baseline vs PLNet, {budget.steps} steps from scratch, warping with {motion}"
 
