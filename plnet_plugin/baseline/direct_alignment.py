@@ -119,7 +119,6 @@ def refine_motion(
         (N, 4, 4) refined motions, float32 like the inputs, detached.
 
     Example:
-        >>> import math
         >>> yy, xx = torch.meshgrid(torch.arange(32.0), torch.arange(48.0), indexing="ij")
         >>> image = (0.5 + 0.25 * torch.sin(xx / 3) * torch.cos(yy / 4)).expand(1, 3, 32, 48)
         >>> K = torch.tensor([[[40.0, 0, 23.5], [0, 40.0, 15.5], [0, 0, 1]]])
@@ -161,10 +160,11 @@ def refine_motion(
                 cost = _robust_cost(r, valid, delta, _OUTSIDE_RESIDUAL).view(2, N)
                 T = torch.where((cost[1] <= cost[0])[:, None, None], identity, T)
             lam = torch.full((N,), float(damping), dtype=T.dtype, device=T.device)
+            # the level's pairs repeated for the base motion and the six perturbed ones (7 blocks of N)
+            t_7, s_7, d_7, K_7 = (_repeat(x, 7) for x in (t_l, s_l, d_l, K_l))
             for _ in range(iterations):
-                # base motion and the six perturbed ones, batched as 7 blocks of N pairs
                 moved = torch.cat([T, (perturb[:, None] @ T[None]).flatten(0, 1)])
-                r, valid = _residuals(_repeat(t_l, 7), _repeat(s_l, 7), _repeat(d_l, 7), moved, _repeat(K_l, 7))
+                r, valid = _residuals(t_7, s_7, d_7, moved, K_7)
                 r, valid = r.view(7, N, -1), valid.view(7, N, -1)
                 r0, mask = r[0], valid.all(dim=0)
                 J = ((r[1:] - r0) / _FD_STEP).permute(1, 2, 0)  # (N, P, 6)
