@@ -100,6 +100,8 @@ def test_a_finished_run_is_reused_only_for_the_same_config(tmp_path, monkeypatch
     assert json.loads((tmp_path / "l" / "done.json").read_text()) == runs.run_identity(config)
     shown = dataclasses.replace(config, progress=True, log_every=1)  # display fields only
     assert runs.train_run(shown) == weights and len(calls) == 1
+    capped = dataclasses.replace(config, epochs=config.epochs + 3)  # max_steps sets the length: same run
+    assert runs.train_run(capped) == weights and len(calls) == 1
     longer = dataclasses.replace(config, max_steps=8)
     runs.train_run(longer)
     assert calls[-1] == (8, None, True) and float(load_checkpoint(weights)["model"]["depth.w"][0]) == 8.0

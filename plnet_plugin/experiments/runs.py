@@ -2,8 +2,8 @@
 
 A finished run's folder holds ``model.pt`` (the depth network's weights and config, no optimiser
 state) and ``done.json``, the config it was trained with (less :data:`DISPLAY_FIELDS`).
-:func:`train_run` keeps a finished run whose ``done.json`` equals the config asked for, resumes
-an interrupted one of the same config and trains anything else afresh, so an interrupted
+:func:`train_run` keeps a finished run whose ``done.json`` equals the config asked for (``epochs``
+aside when ``max_steps`` sets the run's length), resumes an interrupted one of the same config and trains anything else afresh, so an interrupted
 experiment continues where it stopped and several processes can share one ``--work`` folder
 (each with other ``--rows`` or ``--seeds``), the last one evaluating everything.
 
@@ -66,6 +66,12 @@ def run_identity(config) -> dict:
     return {k: v for k, v in config.to_dict().items() if k not in DISPLAY_FIELDS}
 
 
+def _computed(identity: dict) -> dict:
+    """The part of a run identity that changes what is trained: ``epochs`` only where no
+    ``max_steps`` sets the length of the run."""
+    return {k: v for k, v in identity.items() if k != "epochs" or identity.get("max_steps") is None}
+
+
 def train_run(config) -> Path:
     """Train one config, or keep a finished run of the same config; returns its weights file.
 
@@ -83,16 +89,18 @@ def train_run(config) -> Path:
     out = Path(config.out)
     weights, done, last = out / "model.pt", out / "done.json", out / "checkpoints" / "last.pt"
     identity = run_identity(config)
-    stored = json.loads(done.read_text()) if done.is_file() else None
-    if stored == identity and weights.is_file():
+    wanted = _computed(identity)
+    stored = _computed(json.loads(done.read_text())) if done.is_file() else None
+    if stored == wanted and weights.is_file():
         print(f"{out}: finished run of the same config, reused", file=sys.stderr)
         return weights
-    started = run_identity(TrainConfig.from_file(out / "config.yaml")) if (out / "config.yaml").is_file() else None
-    resume = last if started == identity and last.is_file() else None
+    started = (_computed(run_identity(TrainConfig.from_file(out / "config.yaml")))
+               if (out / "config.yaml").is_file() else None)
+    resume = last if started == wanted and last.is_file() else None
     if resume is not None:
         print(f"{out}: resuming the interrupted run of the same config", file=sys.stderr)
     elif stored is not None or started is not None:
-        differ = sorted(k for k in identity if (stored or started).get(k) != identity[k])
+        differ = sorted(k for k in wanted if (stored or started).get(k) != wanted[k])
         print(f"{out}: the run there has other settings ({', '.join(differ)}); training afresh", file=sys.stderr)
     done.unlink(missing_ok=True)
     try:
