@@ -1,13 +1,10 @@
 """The training loop of the bundled baseline: data, model, hooks, logging, checkpoints, DDP, AMP.
 
-One step (see :mod:`plnet_plugin.baseline.hookspec` for the hooks): the batch goes to the device
-(``plnet_on_batch``), the depth net sees the colour-jittered target frame and the pose net the
-jittered frame pairs (``pose="gt"``: no pose net, the sample's ground-truth motion); for every
-scale the depth (upsampled to the input resolution) warps the
-un-jittered source frames into the target view (``plnet_after_geometry``), and the photometric,
-smoothness and extra loss hooks return named weighted terms; the total is their sum averaged over
-scales. A non-finite total skips the optimiser step (with a warning and a counter) and
-``max_nonfinite`` in a row stop the run.
+One step: the batch goes to the device (``plnet_on_batch``), then
+:func:`~plnet_plugin.baseline.batch_losses.batch_losses` runs the networks, warps the source frames
+and collects the loss terms of the hooks (:mod:`plnet_plugin.baseline.hookspec`). A non-finite
+total skips the optimiser step (with a warning and a counter) and ``max_nonfinite`` in a row stop
+the run.
 
 Reproducibility: the data order comes from
 :class:`~plnet_plugin.baseline.sampler.ResumableSampler` (a permutation per epoch
@@ -30,9 +27,9 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch.utils.data import DataLoader, Dataset
 
+from plnet_plugin.baseline.batch_losses import batch_losses
 from plnet_plugin.baseline.checkpoint import (
     REQUIRED_KEYS,
     CheckpointError,
@@ -45,7 +42,6 @@ from plnet_plugin.baseline.checkpoint import (
 )
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.dataset import build_dataset
-from plnet_plugin.baseline.direct_alignment import motion_distillation, refine_poses
 from plnet_plugin.baseline.interruption import (
     StopSignals,
     agree_to_stop,
@@ -74,8 +70,6 @@ from plnet_plugin.baseline.runtime import (
 )
 from plnet_plugin.baseline.sampler import ResumableSampler, seed_worker
 from plnet_plugin.baseline.sinks import RunLog
-from plnet_plugin.baseline.view_synthesis import relative_motion, warp_source
-from plnet_plugin.geometry import pixel_rays
 
 
 class NonFiniteLossError(RuntimeError):
@@ -230,74 +224,14 @@ class Trainer:
         }
 
     def compute_losses(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, torch.Tensor], dict[int, dict]]:
-        """Forward pass and loss terms of one device batch.
+        """Forward pass and loss terms of one device batch
+        (:func:`~plnet_plugin.baseline.batch_losses.batch_losses`).
 
         Returns:
             ``(total, terms, outputs)``: the scalar loss, ``{name: term averaged over scales}``,
             and ``{scale: outputs dict}`` (see ``plnet_after_geometry``).
         """
-        cfg, hook = self.cfg, self.pm.hook
-        color, color_aug, K = batch["color"], batch["color_aug"], batch["K"].float()
-        offsets = batch["offsets"][0].tolist()
-        with torch.autocast(self.device.type, dtype=torch.float16, enabled=cfg.amp):
-            heads, poses = self.ddp_model(color_aug, K, offsets)
-        if cfg.amp:
-            heads = {s: {k: v.float() for k, v in h.items()} for s, h in heads.items()}
-        if poses is None:
-            if "pose_gt" not in batch:
-                raise ValueError("pose='gt' needs 'pose_gt' in the batch (camera-to-world, one per frame)")
-            poses = relative_motion(batch["pose_gt"].float())
-        poses = poses.float()
-        B, S = color.shape[0], color.shape[1] - 1
-        H, W = color.shape[-2:]
-        target, sources = color[:, 0], color[:, 1:]
-        if cfg.depth == "gt":
-            if "depth_gt" not in batch:
-                raise ValueError("depth='gt' needs 'depth_gt' in the batch")
-            true_depth = batch["depth_gt"].float()
-        rays = pixel_rays(K, H, W)
-        outputs: dict[int, dict] = {}
-        depths, warp_depths = {}, {}
-        for s in cfg.scales:
-            depth = true_depth if cfg.depth == "gt" else heads[s]["depth"]
-            if depth.shape[-2:] != (H, W):
-                depth = F.interpolate(depth, (H, W), mode="bilinear", align_corners=False)
-            depths[s] = warp_depths[s] = depth
-            if cfg.normalise_depth and cfg.pose == "net":
-                warp_depths[s] = depth / depth.mean(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
-        terms: dict[str, torch.Tensor] = {}
-        if cfg.pose == "net" and cfg.pose_refine:
-            refined = refine_poses(target, sources, warp_depths[cfg.scales[0]], poses, K, cfg.pose_refine)
-            terms["L_pose"] = motion_distillation(poses, refined, cfg.pose_translation_scale)
-            network_poses, poses = poses, refined
-        for s in cfg.scales:
-            head, depth, warp_depth = heads[s], depths[s], warp_depths[s]
-            warped, _ = warp_source(
-                sources.flatten(0, 1), warp_depth.repeat_interleave(S, 0), poses.flatten(0, 1), K.repeat_interleave(S, 0)
-            )
-            out = {"head": head, "depth": depth, "rays": rays, "points": depth * rays,
-                   "warped": warped.view(B, S, *warped.shape[1:]), "poses": poses, "K": K}
-            if "L_pose" in terms:
-                out["network_poses"] = network_poses
-            hook.plnet_after_geometry(outputs=out, batch=batch, scale=s, config=cfg)
-            image_s = target if head["disp"].shape[-2:] == (H, W) else F.interpolate(target, head["disp"].shape[-2:], mode="area")
-            scale_terms: dict[str, torch.Tensor] = {}
-            photometric = hook.plnet_photometric_loss(target=target, warped=out["warped"], sources=sources, scale=s, config=cfg)
-            smooth = hook.plnet_smoothness_loss(head=head, image=image_s, scale=s, config=cfg)
-            if photometric is None or smooth is None:
-                what = "photometric" if photometric is None else f"smoothness {cfg.smoothness!r}"
-                raise ValueError(f"no plugin implements the {what} term; plugins: {plugin_names(self.pm)}")
-            extra = hook.plnet_extra_losses(outputs=out, batch=batch, scale=s, config=cfg, step=self.step)
-            for group in [photometric, smooth, *extra]:
-                for name, value in group.items():
-                    if name in scale_terms:
-                        raise ValueError(f"loss term {name!r} is returned by two hook implementations")
-                    scale_terms[name] = value
-            for name, value in scale_terms.items():
-                terms[name] = terms.get(name, 0.0) + value / len(cfg.scales)
-            outputs[s] = out
-        total = sum(terms.values())
-        return total, terms, outputs
+        return batch_losses(self.ddp_model, batch, self.cfg, self.pm, self.step)
 
     def train_step(self, batch: dict[str, Any]) -> dict[str, float]:
         """One optimiser step on a CPU batch; returns the step's scalars (``loss``, ``loss/<term>``).
