@@ -29,11 +29,21 @@ class PlanarHead(nn.Module):
     = 1/d'. Near a, d' ~ a + disp, so the map only shifts inverse depth by 1/max_depth until it
     saturates; planes are then planar only up to that shift.
 
+    Initialisation: with ``init_depth`` None (default, the paper's code) the convolution keeps
+    PyTorch's random initialisation, so the head starts as a random field of planes (in the bundled
+    network at 96x128 its depth spans about 3-250 m, median 8 m). With ``init_depth`` = d the
+    weights start at zero and the bias at c~ = (0, 0, b), the same coefficients at every pixel,
+    the way a sigmoid disparity head starts near a constant depth: with modulation b = 1/(2d) and
+    1/Z = b (1 + |p|), so Z = d on the optical axis and 2d / (1 + |p|) elsewhere (0.89 d in the
+    corners at 128x96 with fx = 104 px); without, b = 1/d and Z = d everywhere. The weights get
+    gradients from the first step, since the features are not zero.
+
     Args:
         in_channels: channels C of the decoder features.
         modulation: apply the angle-halving modulation (Eq. 8); False gives ReLU(c~ . p).
         min_depth: lower depth bound in metres, or None.
         max_depth: upper depth bound in metres, or None.
+        init_depth: starting depth in metres of a plane initialisation, or None (random init).
 
     Shape:
         - features: (B, C, H, W) float.
@@ -57,6 +67,7 @@ class PlanarHead(nn.Module):
         modulation: bool = True,
         min_depth: float | None = None,
         max_depth: float | None = None,
+        init_depth: float | None = None,
     ) -> None:
         super().__init__()
         if int(in_channels) < 1:
@@ -68,7 +79,13 @@ class PlanarHead(nn.Module):
         self.modulation = modulation
         self.min_depth = min_depth
         self.max_depth = max_depth
+        if init_depth is not None and not init_depth > 0:
+            raise ValueError(f"init_depth must be > 0 metres or None, got {init_depth}")
         self.conv = nn.Sequential(nn.ReflectionPad2d(1), nn.Conv2d(int(in_channels), 3, kernel_size=3))
+        if init_depth is not None:
+            with torch.no_grad():
+                self.conv[1].weight.zero_()
+                self.conv[1].bias.copy_(torch.tensor([0.0, 0.0, (0.5 if modulation else 1.0) / float(init_depth)]))
 
     def bound_disparity(self, disp: torch.Tensor) -> torch.Tensor:
         """Map inverse depth into [1/max_depth, 1/min_depth] when bounds are set (see class doc)."""
@@ -165,6 +182,7 @@ def wrap_depth_net(
     modulation: bool = True,
     min_depth: float | None = None,
     max_depth: float | None = None,
+    init_depth: float | None = None,
 ) -> PlanarDepthNet:
     """Attach :class:`PlanarHead` to named feature layers of an existing depth network.
 
@@ -176,7 +194,7 @@ def wrap_depth_net(
         net: any module whose ``forward(image)`` runs the named layers.
         feature_modules: {scale: dotted module name}, e.g. ``{0: "decoder.upconv_0_1"}``.
         in_channels: channels of those layers' outputs, one int for all or {scale: C}.
-        modulation, min_depth, max_depth: passed to each :class:`PlanarHead`.
+        modulation, min_depth, max_depth, init_depth: passed to each :class:`PlanarHead`.
 
     Returns:
         A :class:`PlanarDepthNet` whose ``forward(image, rays)`` returns
@@ -201,7 +219,8 @@ def wrap_depth_net(
     else:
         channels = {scale: int(in_channels) for scale in feature_modules}
     heads = {
-        scale: PlanarHead(channels[scale], modulation=modulation, min_depth=min_depth, max_depth=max_depth)
+        scale: PlanarHead(channels[scale], modulation=modulation, min_depth=min_depth, max_depth=max_depth,
+                          init_depth=init_depth)
         for scale in feature_modules
     }
     return PlanarDepthNet(net, heads, feature_modules)

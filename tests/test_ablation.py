@@ -50,7 +50,7 @@ def test_rows_are_table3_through_the_trainer_config(tmp_path):
     cfg = ablation.row_config("b", 3, control, tmp_path, tmp_path / "gt", progress=False)
     assert (cfg.pose, cfg.frame_step, cfg.min_depth, cfg.max_depth) == ("gt", 3, 0.5, 20.0)
     planar = ablation.row_config("l", 3, control, tmp_path, tmp_path / "gt", progress=False)
-    assert (planar.min_depth, planar.max_depth) == (0.1, 10.0)  # the planar head is unbounded, as PLNet's
+    assert not planar.planar_bounds and (planar.min_depth, planar.max_depth) == (0.1, 10.0)  # unbounded, as PLNet's
     baseline = runs.train_config({}, 3, control, tmp_path, tmp_path / "gt", progress=False, method="baseline")
     assert (baseline.head, baseline.min_depth) == ("disparity", 0.5)
     assert full.plugins == [] and cfg.plugins == []
@@ -111,6 +111,41 @@ def test_a_finished_run_is_reused_only_for_the_same_config(tmp_path, monkeypatch
     calls.pop()
     runs.train_run(longer)
     assert calls[-1] == (8, tmp_path / "l" / "checkpoints" / "last.pt", False)
+
+
+def test_planar_bounds_reach_the_planar_rows_and_runs_stored_without_them_stay_what_they_were(tmp_path, monkeypatch):
+    """A budget's planar_bounds bounds the planar rows' head to its depth range (the disparity
+    head is untouched); a done.json written without the field is an unbounded run, so it is
+    reused for an unbounded config and trained afresh for a bounded one."""
+    import torch
+
+    budget = AblationBudget(steps=7, disparity_range=(0.5, 20.0), planar_bounds=True)
+    bounded = ablation.row_config("l", 0, budget, tmp_path, tmp_path / "l", progress=False)
+    assert bounded.planar_bounds and (bounded.min_depth, bounded.max_depth) == (0.5, 20.0)
+    disparity = ablation.row_config("b", 0, budget, tmp_path, tmp_path / "b", progress=False)
+    assert not disparity.planar_bounds and (disparity.min_depth, disparity.max_depth) == (0.5, 20.0)
+    demo = runs.train_config({}, 0, DemoBudget(steps=7), tmp_path, tmp_path / "d", progress=False)
+    assert demo.planar_bounds and (demo.min_depth, demo.max_depth) == (0.5, 20.0)  # the demo's one range
+    trained = []
+
+    class Recorder:
+        def __init__(self, config, resume=None, overwrite=False):
+            trained.append(config.planar_bounds)
+
+        def train(self):
+            raise RuntimeError("stop after recording")
+
+    monkeypatch.setattr("plnet_plugin.baseline.trainer.Trainer", Recorder)
+    plain = dataclasses.replace(bounded, planar_bounds=False, min_depth=0.1, max_depth=10.0)
+    (tmp_path / "l").mkdir()
+    torch.save({"config": plain.to_dict()}, tmp_path / "l" / "model.pt")
+    identity = runs.run_identity(plain)
+    identity.pop("planar_bounds")
+    (tmp_path / "l" / "done.json").write_text(json.dumps(identity))
+    assert runs.train_run(plain) == tmp_path / "l" / "model.pt" and trained == []
+    with pytest.raises(RuntimeError, match="stop after recording"):
+        runs.train_run(bounded)
+    assert trained == [True]
 
 
 def test_table_means_spread_and_relative_change():

@@ -51,6 +51,10 @@ def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capfd):
     assert not list((out / "runs").rglob("checkpoints"))
     assert sorted(p.name for p in out.rglob("*.pt")) == ["model.pt", "model.pt"]  # no optimiser state, no step_*.pt
     assert f"{weights['plnet']}" in printed and "MB" in printed  # it says where it wrote what
+    stored = {m: json.loads((out / "runs" / m / "done.json").read_text()) for m in weights}
+    assert (stored["plnet"]["planar_bounds"], stored["plnet"]["planar_init_depth"]) == (True, 3.0)
+    assert all((c["min_depth"], c["max_depth"]) == (0.5, 20.0) for c in stored.values())  # one depth range
+    assert stored["baseline"]["planar_init_depth"] is None and report["budget"]["planar_bounds"] is True
     before = {method: path.stat().st_mtime_ns for method, path in weights.items()}
     assert cli.main(["demo", "--out", str(out), *TINY[:-1]]) == 0  # progress bars on this time
     assert {m: p.stat().st_mtime_ns for m, p in weights.items()} == before  # same config: reused, not retrained

@@ -115,9 +115,32 @@ def test_planar_head_bounds_are_smooth_and_inside():
     assert out["depth"].min() >= 0.1 - 1e-5 and out["depth"].max() <= 10.0 + 1e-4
 
 
+def test_planar_head_plane_initialisation_starts_on_the_fronto_parallel_plane():
+    """init_depth d: every feature map gives Z = 2d / (1 + |p|) with modulation (d on the optical
+    axis) and Z = d without; the weights still get gradients, and random init does not start flat."""
+    torch.manual_seed(0)
+    rays = pp.pixel_rays(K, 12, 16)
+    feats = torch.randn(2, 16, 12, 16)
+    head = pp.PlanarHead(in_channels=16, init_depth=3.0)
+    out = head(feats, rays)
+    expected = (2 * 3.0 / (1 + rays.norm(dim=1, keepdim=True))).expand(2, 1, 12, 16)
+    torch.testing.assert_close(out["depth"], expected, rtol=1e-5, atol=0)
+    flat = pp.PlanarHead(in_channels=16, modulation=False, init_depth=3.0)(feats, rays)["depth"]
+    torch.testing.assert_close(flat, torch.full_like(flat, 3.0), rtol=1e-5, atol=0)
+    out["depth"].mean().backward()
+    assert head.conv[1].weight.grad.abs().sum() > 0
+    random = pp.PlanarHead(in_channels=16)(feats, rays)["depth"]
+    assert random.std() / random.mean() > 10 * (expected.std() / expected.mean())
+    wrapped = pp.wrap_depth_net(nn.Sequential(nn.Conv2d(3, 16, 3, padding=1)), {0: "0"}, 16, init_depth=2.0)
+    torch.testing.assert_close(wrapped(torch.rand(1, 3, 12, 16), rays)[0]["depth"][:, :, 6, 8],
+                               torch.tensor([[4.0 / (1 + float(rays[0, :, 6, 8].norm()))]]), rtol=1e-5, atol=0)
+
+
 def test_planar_head_argument_errors():
     with pytest.raises(ValueError, match="min_depth"):
         pp.PlanarHead(4, min_depth=0.1)
+    with pytest.raises(ValueError, match="init_depth"):
+        pp.PlanarHead(4, init_depth=0.0)
     head = pp.PlanarHead(4)
     with pytest.raises(ValueError, match="rays"):
         head(torch.randn(1, 4, 5, 6), pp.pixel_rays(K, 6, 5))

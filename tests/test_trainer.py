@@ -340,3 +340,43 @@ def test_pose_refinement_warps_with_the_aligned_motion_and_teaches_it_to_the_pos
     assert "L_pose" not in terms and "network_poses" not in outputs[0] and outputs[0]["poses"].requires_grad
     with pytest.raises(ValueError, match="pose_refine"):
         TrainConfig(pose_refine=-1).resolve()
+
+
+def test_bounded_planar_head_stays_in_the_depth_range_and_old_stored_configs_load_unbounded(tmp_path):
+    """planar_bounds maps the planar head's inverse depth into [1/max_depth, 1/min_depth]: a head
+    whose coefficients are all zero predicts max_depth exactly (unbounded: 1 / 1e-7). It is off by
+    default (the reference code), and a stored config that lacks it rebuilds the unbounded head it
+    was trained with."""
+    from plnet_plugin.baseline.checkpoint import save_checkpoint
+    from plnet_plugin.baseline.model import build_depth_model
+    from plnet_plugin.baseline.plugins import make_plugin_manager
+    from plnet_plugin.head import PlanarHead
+
+    assert TrainConfig().resolve().planar_bounds is False
+    K = torch.tensor([[FOCAL, 0, 31.5], [0, FOCAL, 31.5], [0, 0, 1]])[None]
+    image = torch.rand(1, 3, HEIGHT, WIDTH)
+    depths = {}
+    for bounds in (True, False):
+        cfg = TrainConfig(height=HEIGHT, width=WIDTH, min_depth=0.5, max_depth=20.0,
+                          planar_bounds=bounds).resolve()
+        assert cfg.planar_bounds is bounds
+        model = build_depth_model(cfg, make_plugin_manager(), pretrained=False).eval()
+        (head,) = [m for m in model.modules() if isinstance(m, PlanarHead)]
+        conv = head.conv[1]
+        with torch.no_grad():
+            conv.weight.zero_()
+            conv.bias.zero_()
+            depths[bounds] = model(image, K)[0]["depth"]
+            conv.bias.fill_(50.0)  # a very near plane: the bound holds it at min_depth
+            near = model(image, K)[0]["depth"]
+        if bounds:
+            torch.testing.assert_close(depths[True], torch.full_like(depths[True], 20.0), rtol=1e-5, atol=0)
+            assert near.min() >= 0.5 - 1e-4 and near.max() < 0.6
+    assert depths[False].min() > 1e6  # 1 / (0 + 1e-7)
+    stored = cfg.to_dict()  # the unbounded run
+    stored.pop("planar_bounds")
+    payload = {"config": stored, "model": {f"depth.{k}": v for k, v in model.state_dict().items()}}
+    loaded, config = load_depth_model(save_checkpoint(payload, tmp_path / "old.pt"))
+    assert config.planar_bounds is False
+    with torch.no_grad():
+        assert loaded(image, K)[0]["depth"].min() < 0.5  # bias 50: unbounded, nearer than min_depth

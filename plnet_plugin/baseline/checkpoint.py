@@ -33,7 +33,18 @@ REQUIRED_KEYS = ("step", "epoch", "config", "model", "optimizer", "scheduler", "
 
 #: config fields that change the network or the meaning of its weights; a resume must match them
 ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frames", "modulation", "min_depth", "max_depth",
-                       "pose", "pose_translation_scale")
+                       "planar_bounds", "pose", "pose_translation_scale")
+
+#: fields a stored config may lack, with the value that rebuilds the run that stored it: a run
+#: whose config has no ``planar_bounds`` or ``planar_init_depth`` trained an unbounded planar
+#: head from PyTorch's random initialisation
+STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None}
+
+
+def stored_config(values: dict[str, Any]) -> dict[str, Any]:
+    """A resolved config read back from a run (checkpoint, ``done.json``, ``config.yaml``), with
+    the fields of :data:`STORED_DEFAULTS` that it lacks filled in."""
+    return {**values, **{k: v for k, v in STORED_DEFAULTS.items() if k not in values}}
 
 
 class CheckpointError(ValueError):
@@ -165,6 +176,7 @@ def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], what: st
 def check_compatible(path: str | Path, stored: dict, config, ignore: tuple[str, ...] = ()) -> None:
     """Raise :class:`CheckpointError` when the stored config's :data:`ARCHITECTURE_FIELDS` (but
     ``ignore``) differ from those of ``config``, the run the checkpoint is loaded into."""
+    stored = stored_config(stored)
     diff = {k: (stored.get(k), getattr(config, k)) for k in ARCHITECTURE_FIELDS
             if k not in ignore and stored.get(k) != getattr(config, k)}
     if diff:
@@ -207,7 +219,7 @@ def load_depth_model(path: str | Path, map_location: str | torch.device = "cpu")
 
     ckpt = load_checkpoint(path, map_location, required=("config", "model"))
     try:
-        config = TrainConfig.from_dict(ckpt["config"]).resolve()
+        config = TrainConfig.from_dict(stored_config(ckpt["config"])).resolve()
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f"checkpoint {str(path)!r} has an invalid config: {exc}") from exc
     pm = make_plugin_manager(config.plugins, config.entry_points)

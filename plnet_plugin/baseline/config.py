@@ -87,9 +87,14 @@ class TrainConfig:
     pretrained: str | None = _opt(None, "local ImageNet ResNet state dict (never downloaded)")
     scales: list[int] = _opt([0], "decoder scales trained (PLNet: 0 only; Monodepth2: 0 1 2 3)", nargs="+")
     head: str | None = _opt(None, "depth head: sigmoid disparity or planar coefficients", HEADS)
-    min_depth: float = _opt(0.1, "disparity head range, metres")
-    max_depth: float = _opt(10.0, "disparity head range, metres")
+    min_depth: float = _opt(0.1, "depth range of the disparity head (and of the planar head with planar_bounds), metres")
+    max_depth: float = _opt(10.0, "depth range of the disparity head (and of the planar head with planar_bounds), metres")
     modulation: bool = _opt(True, "planar head: angle-halving modulation (Eq. 8)")
+    planar_bounds: bool = _opt(False, "planar head: map its inverse depth smoothly into [1/max_depth, 1/min_depth], "
+                                      "the disparity head's range (off: unbounded, the reference code)")
+    planar_init_depth: float | None = _opt(None, "planar head: start every pixel on the fronto-parallel plane at this "
+                                                 "depth in metres (zero weights) instead of PyTorch's random init "
+                                                 "(none: random, the reference code)")
     pose: str = _opt("net", "camera motion for view synthesis: the pose network, or the data's ground-truth "
                             "poses (synthetic data; a control that isolates the depth terms, metric depth)",
                      POSE_SOURCES)
@@ -112,7 +117,7 @@ class TrainConfig:
     w_pc: float | None = _opt(None, "plane consistency L_pc weight (0 = off)")
     w_lc: float | None = _opt(None, "line consistency L_lc weight (0 = off)")
     prior_warmup: int | None = _opt(None, "steps over which w_pc and w_lc ramp linearly up from 0 (0 = on from the "
-                                          "start, the paper; dataset preset: synthetic 500, nyu/folder 0)")
+                                          "start, the paper; dataset preset: synthetic 600, nyu/folder 0)")
     num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
     prior_cache: bool = _opt(True, "read the prior label maps cached by plnet priors (missing ones are computed, "
@@ -197,6 +202,8 @@ class TrainConfig:
             raise ValueError("depth='gt' with pose='gt' leaves nothing to learn from the photometric loss")
         if self.pose_translation_scale is not None and not self.pose_translation_scale > 0:
             raise ValueError(f"pose_translation_scale must be > 0, got {self.pose_translation_scale}")
+        if self.planar_init_depth is not None and not self.planar_init_depth > 0:
+            raise ValueError(f"planar_init_depth must be > 0 metres, got {self.planar_init_depth}")
         if self.pose_refine is not None and self.pose_refine < 0:
             raise ValueError(f"pose_refine must be >= 0, got {self.pose_refine}")
         if self.keep_checkpoints is not None and self.keep_checkpoints < 0:

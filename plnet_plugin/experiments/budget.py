@@ -45,6 +45,8 @@ def check_budget(budget) -> None:
         raise ValueError(f"camera must be one of {tuple(CAMERA_MOTIONS)}, got {budget.camera!r}")
     if budget.frame_step is not None and budget.frame_step < 1:
         raise ValueError(f"frame_step must be >= 1, got {budget.frame_step!r}")
+    if budget.planar_init_depth is not None and not budget.planar_init_depth > 0:
+        raise ValueError(f"planar_init_depth must be > 0 metres or None, got {budget.planar_init_depth!r}")
     if getattr(budget, "prior_warmup", 0) < 0:
         raise ValueError(f"prior_warmup must be >= 0, got {budget.prior_warmup!r}")
     if not budget.lr > 0:
@@ -75,10 +77,11 @@ class AblationBudget:
         frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
         pose: ``"net"`` (the pose network, the paper's setting) or ``"gt"`` (the rendered camera
             motion: a control that isolates what the depth terms do, see docs/experiments.md).
-        disparity_range: (min, max) depth of the sigmoid disparity head of rows (b) and (d)
-            (Monodepth2's 0.1-10 m by default). With ``pose="gt"`` depth is metric and that range
-            starts the head at 0.19 m, 15x nearer than the rooms, where a seed can slide into the
-            sigmoid's flat far end (depth = max everywhere); 0.5-20 m starts it at 1 m.
+        disparity_range: (min, max) depth of the sigmoid disparity head of rows (b) and (d), and
+            of the planar head when it is bounded (Monodepth2's 0.1-10 m by default). With
+            ``pose="gt"`` depth is metric and that range starts the disparity head at 0.19 m, 15x
+            nearer than the rooms, where a seed can slide into the sigmoid's flat far end
+            (depth = max everywhere); 0.5-20 m starts it at 1 m.
         camera: camera-motion preset of the rendered rooms (``CAMERA_MOTIONS``): ``"walk"``
             (walking pace, steady heading) or ``"handheld"`` (slow, turning to face the room, whose
             flow is mostly rotation; docs/synthetic.md).
@@ -89,6 +92,11 @@ class AblationBudget:
         normalise_depth, pose_translation_scale, pose_refine: the pose-network path of every run
             (``TrainConfig`` fields; None: the synthetic preset, a normalised warp, 0.1 and 5
             iterations of direct alignment; ``False``, 0.01 and 0 are Monodepth2's).
+        planar_bounds: ``TrainConfig.planar_bounds`` of the planar rows: their inverse depth
+            mapped into ``disparity_range`` (default off: unbounded, as the reference code).
+        planar_init_depth: ``TrainConfig.planar_init_depth`` of the planar rows: they start as a
+            fronto-parallel plane at this depth (metres; None: PyTorch's random init, the
+            reference code).
         plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
             ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
             L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
@@ -116,6 +124,8 @@ class AblationBudget:
     normalise_depth: bool | None = None
     pose_translation_scale: float | None = None
     pose_refine: int | None = None
+    planar_bounds: bool = False
+    planar_init_depth: float | None = None
 
     def __post_init__(self) -> None:
         check_budget(self)
@@ -141,8 +151,16 @@ class DemoBudget:
         test_scenes, test_frames: synthetic test split (disjoint rooms).
         frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
         pose: ``"gt"`` (the rendered camera motion, metric depth) or ``"net"`` (the pose network).
-        disparity_range: (min, max) depth of the baseline's sigmoid disparity head (0.5-20 m: with
-            metric depth, Monodepth2's 0.1-10 m starts the head at 0.19 m, 15x nearer than the rooms).
+        disparity_range: (min, max) depth of both heads: the baseline's sigmoid disparity head and
+            PLNet's bounded planar head (0.5-20 m: with metric depth, Monodepth2's 0.1-10 m starts
+            the disparity head at 0.19 m, 15x nearer than the rooms).
+        planar_bounds: ``TrainConfig.planar_bounds`` of PLNet: its planar head predicts depth in
+            ``disparity_range`` too (default on; off: unbounded, as the reference code, which
+            starts at a median of about 8 m with a tail past 100 m and must then learn the metric
+            scale of the rooms; docs/experiments.md, section 2).
+        planar_init_depth: ``TrainConfig.planar_init_depth`` of PLNet: its planar head starts as a
+            fronto-parallel plane at this depth (default 3 m, about the rooms' median; None:
+            PyTorch's random init, the reference code).
         camera: camera-motion preset of the rendered rooms (``CAMERA_MOTIONS``): ``"walk"``
             (walking pace, steady heading) or ``"handheld"`` (slow, turning to face the room, whose
             flow is mostly rotation; docs/synthetic.md).
@@ -171,11 +189,22 @@ class DemoBudget:
     device: str = "auto"
     prior_warmup: int = 400
     workers: int = 2
+    planar_bounds: bool = True
+    planar_init_depth: float | None = 3.0
 
     def __post_init__(self) -> None:
         check_budget(self)
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {self.workers!r}")
+
+
+def _metres_or_none(text: str) -> float | None:
+    """``--planar-init-depth``: a depth > 0 in metres, or ``none``."""
+    if text.strip().lower() == "none":
+        return None
+    from plnet_plugin.cli import positive_float
+
+    return positive_float(text)
 
 
 def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudget | DemoBudget) -> None:
@@ -199,7 +228,15 @@ def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudg
     parser.add_argument("--pose", choices=POSE_SOURCES, default=defaults.pose,
                         help="camera motion: the pose network (paper) or the rendered ground truth (control)")
     parser.add_argument("--disparity-range", type=positive_float, nargs=2, default=defaults.disparity_range,
-                        metavar=("MIN", "MAX"), help="depth range (m) of the sigmoid disparity head (rows b, d)")
+                        metavar=("MIN", "MAX"),
+                        help="depth range (m) of the sigmoid disparity head and of the bounded planar head")
+    parser.add_argument("--planar-bounds", action=argparse.BooleanOptionalAction, default=defaults.planar_bounds,
+                        help="map the planar head's inverse depth into the --disparity-range "
+                             "(--no-planar-bounds: unbounded, the reference code)")
+    parser.add_argument("--planar-init-depth", type=_metres_or_none, default=defaults.planar_init_depth,
+                        metavar="METRES|none",
+                        help="start the planar head as a fronto-parallel plane at this depth (none: PyTorch's random "
+                             "init, the reference code)" + ("" if defaults.planar_init_depth else " (default: none)"))
     parser.add_argument("--camera", choices=tuple(CAMERA_MOTIONS), default=defaults.camera,
                         help="camera motion of the rendered rooms: walk (walking pace, steady heading) or handheld "
                              "(slow, turning to face the room: mostly rotation)")
@@ -211,4 +248,5 @@ def budget_arguments(args: argparse.Namespace) -> dict:
     return {"steps": args.steps, "height": args.height, "width": args.width, "batch_size": args.batch_size,
             "lr": args.lr, "train_scenes": args.train_scenes, "train_frames": args.train_frames,
             "test_scenes": args.test_scenes, "test_frames": args.test_frames, "frame_step": args.frame_step,
-            "pose": args.pose, "disparity_range": tuple(args.disparity_range), "camera": args.camera}
+            "pose": args.pose, "disparity_range": tuple(args.disparity_range), "camera": args.camera,
+            "planar_bounds": args.planar_bounds, "planar_init_depth": args.planar_init_depth}

@@ -2,8 +2,10 @@
 
 1. render a small synthetic indoor video set (train and held-out test rooms) into ``OUT/data``;
 2. train the baseline (Table 3's row (b): Monodepth2-style sigmoid disparity and L_ds, with
-   PLNet's summed photometric loss) and PLNet (``method="plnet"``: planar head, L_cos, L_pc, L_lc)
-   for the same few steps from scratch, side by side;
+   PLNet's summed photometric loss) and PLNet (``method="plnet"``: planar head, L_cos, L_pc, L_lc;
+   the head bounded to the baseline's depth range and started as a fronto-parallel plane, see
+   :class:`~plnet_plugin.experiments.budget.DemoBudget`) for the same few steps from scratch, side
+   by side;
 3. evaluate both on the test rooms (``synthetic`` protocol of ``plnet eval``: depth, and flatness
    and straightness on the paper's pseudo instances and on the exact ground truth), beside a
    constant depth map, the untrained reference: perfectly flat, so a method's structure numbers

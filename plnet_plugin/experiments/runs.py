@@ -39,9 +39,11 @@ def prepare_data(root: str | Path, budget, progress: bool = True) -> Path:
 
 def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, progress: bool = True,
                  method: str = "plnet", prior_warmup: int = 0, plugins: tuple[str, ...] = ()):
-    """The resolved TrainConfig of one run: ``method``'s preset, the budget, then ``overrides``
-    (and the budget's ``disparity_range`` when the head is the sigmoid disparity head,
-    ``prior_warmup`` when the run has L_pc or L_lc); ``plugins`` are registered in the run."""
+    """The resolved TrainConfig of one run: ``method``'s preset, the budget, then ``overrides``;
+    then, from the budget, ``planar_bounds`` and ``planar_init_depth`` when the head is the planar
+    head, ``disparity_range`` as the depth range of the sigmoid disparity head or of the bounded
+    planar head, and ``prior_warmup`` when the run has L_pc or L_lc. ``plugins`` are registered
+    in the run."""
     from plnet_plugin.baseline.config import TrainConfig
 
     values = {"method": method, "dataset": "synthetic", "data": str(data), "out": str(out), "height": budget.height,
@@ -54,7 +56,10 @@ def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, prog
             values[name] = getattr(budget, name)
     values.update(overrides)
     config = TrainConfig(**values).resolve()
-    if config.head == "disparity":
+    if config.head == "planar":
+        config = dataclasses.replace(config, planar_bounds=budget.planar_bounds,
+                                     planar_init_depth=budget.planar_init_depth)
+    if config.head == "disparity" or config.planar_bounds:
         low, high = budget.disparity_range
         config = dataclasses.replace(config, min_depth=low, max_depth=high).resolve()
     config = dataclasses.replace(config, prior_warmup=prior_warmup if config.w_pc or config.w_lc else 0).resolve()
@@ -81,7 +86,7 @@ def train_run(config) -> Path:
     while training with this config (``config.yaml`` matches) is resumed from ``last.pt``. Each
     case is said in one line on stderr.
     """
-    from plnet_plugin.baseline.checkpoint import save_weights
+    from plnet_plugin.baseline.checkpoint import save_weights, stored_config
     from plnet_plugin.baseline.config import TrainConfig
     from plnet_plugin.baseline.interruption import TrainingInterrupted
     from plnet_plugin.baseline.trainer import Trainer
@@ -90,7 +95,7 @@ def train_run(config) -> Path:
     weights, done, last = out / "model.pt", out / "done.json", out / "checkpoints" / "last.pt"
     identity = run_identity(config)
     wanted = _computed(identity)
-    stored = _computed(json.loads(done.read_text())) if done.is_file() else None
+    stored = _computed(stored_config(json.loads(done.read_text()))) if done.is_file() else None
     if stored == wanted and weights.is_file():
         print(f"{out}: finished run of the same config, reused", file=sys.stderr)
         return weights
