@@ -109,8 +109,8 @@ def plnet_make_depth_head(in_channels, scale, config):
         return None
     from plnet_plugin.head import PlanarHead
 
-    bounds = (config.min_depth, config.max_depth) if config.planar_bounds else (None, None)
-    return PlanarHead(in_channels=in_channels, modulation=config.modulation, min_depth=bounds[0], max_depth=bounds[1],
+    low, high = (config.min_depth, config.max_depth) if config.planar_bounds else (None, None)
+    return PlanarHead(in_channels=in_channels, modulation=config.modulation, min_depth=low, max_depth=high,
                       init_depth=config.planar_init_depth)
 
 

@@ -42,8 +42,8 @@ STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None}
 
 
 def stored_config(values: dict[str, Any]) -> dict[str, Any]:
-    """A resolved config read back from a run (checkpoint, ``done.json``, ``config.yaml``), with
-    the fields of :data:`STORED_DEFAULTS` that it lacks filled in."""
+    """A resolved config read back from a run (a checkpoint's or ``done.json``), with the fields of
+    :data:`STORED_DEFAULTS` that it lacks filled in."""
     return {**values, **{k: v for k, v in STORED_DEFAULTS.items() if k not in values}}
 
 
