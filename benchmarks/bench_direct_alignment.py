@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -94,8 +95,8 @@ def main() -> None:
     for label, depth_name, options in settings:
         depth = depths[depth_name]
         start = time.perf_counter()
-        refined = refine_motion(data["target"], data["source"], depth / depth.mean(dim=(1, 2, 3), keepdim=True),
-                                identity, data["K"], iterations=args.iterations, **options)
+        refined = refine_motion(data["target"], data["source"][:, None], depth / depth.mean(dim=(1, 2, 3), keepdim=True),
+                                identity[:, None], data["K"], iterations=args.iterations, **options).motion[:, 0]
         seconds = (time.perf_counter() - start) / N
         rows.append({"setting": label, **score(data["motion"], refined, mean.flatten()), "s_per_pair": round(seconds, 4)})
     header = ("setting", "rot_err_deg", "t_err_deg", "t_scale", "s_per_pair")
@@ -106,7 +107,7 @@ def main() -> None:
         print("| " + " | ".join(str(row[h]) for h in header) + " |")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"rows": rows, "pairs": N, "settings": vars(args) | {"out": str(args.out)},
-                                    "torch_threads": torch.get_num_threads(),
+                                    "torch_threads": torch.get_num_threads(), "load_average": os.getloadavg(),
                                     "seconds": round(time.perf_counter() - tic, 1)}, indent=1) + "\n")
     print(f"wrote {args.out} ({time.perf_counter() - tic:.0f} s)")
 

@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from plnet_plugin.baseline.config import TrainConfig
-from plnet_plugin.baseline.direct_alignment import motion_distillation, refine_poses
+from plnet_plugin.baseline.direct_alignment import motion_distillation, refine_motion
 from plnet_plugin.baseline.plugins import plugin_names
 from plnet_plugin.baseline.view_synthesis import relative_motion, warp_source
 from plnet_plugin.geometry import pixel_rays
@@ -87,9 +87,9 @@ def batch_losses(model: nn.Module, batch: dict[str, Any], cfg: TrainConfig, pm: 
     depths, warp_depths = _warp_depths(heads, batch, cfg, (H, W))
     terms: dict[str, torch.Tensor] = {}
     if cfg.pose == "net" and cfg.pose_refine:
-        refined = refine_poses(target, sources, warp_depths[cfg.scales[0]], poses, K, cfg.pose_refine)
-        terms["L_pose"] = motion_distillation(poses, refined, cfg.pose_translation_scale)
-        network_poses, poses = poses, refined
+        alignment = refine_motion(target, sources, warp_depths[cfg.scales[0]], poses, K, iterations=cfg.pose_refine)
+        terms["L_pose"] = motion_distillation(poses, alignment.motion, cfg.pose_translation_scale)
+        network_poses, poses = poses, alignment.motion
     outputs: dict[int, dict] = {}
     for s in cfg.scales:
         head, depth, warp_depth = heads[s], depths[s], warp_depths[s]

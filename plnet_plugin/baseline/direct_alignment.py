@@ -12,29 +12,68 @@ that fits the current depth from the first step on instead of one that a pose ne
 scratch has yet to learn. The pose network's motion is the first guess, and the network learns
 to predict the refined motion (:func:`motion_distillation`), so its guesses improve as it trains.
 
-Everything is batched over the pairs; the Jacobian is taken by forward differences, one warp of
-each pair per motion parameter, so the cost per iteration is seven low-resolution warps.
+The Jacobian is analytic, as in dense visual odometry (Kerl, Sturm and Cremers, "Robust
+Odometry Estimation for RGB-D Cameras", ICRA 2013; Engel, Schoeps and Cremers, LSD-SLAM, ECCV
+2014): an image gradient times the derivative of the projection with respect to the six motion
+parameters. The gradient is the mean of the source's, sampled at the warped pixel together with
+the image, and the target's at the pixel, the efficient second-order minimisation of Benhimane
+and Malis ("Real-time image-based tracking of planes using efficient second-order
+minimization", IROS 2004); both are central differences of the blurred pyramid level. One warp
+per iteration evaluates the residual, the Jacobian and the cost of the step it proposes (an
+accepted step's warp is the next iteration's linearisation point). Everything is batched over
+the pairs.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
-from kornia.filters import gaussian_blur2d
+from kornia.filters import get_gaussian_kernel1d
 
-from plnet_plugin.baseline.view_synthesis import transformation_from_parameters, warp_source
-from plnet_plugin.geometry import scale_intrinsics
+from plnet_plugin.baseline.view_synthesis import transformation_from_parameters
+from plnet_plugin.geometry import backproject, pixel_rays, scale_intrinsics
 
-#: forward-difference step of the six motion parameters (radians, depth units)
-_FD_STEP = 1e-3
 #: the grey-level residual that a pixel warped out of the source image counts as when the first
 #: guess is chosen: far above the 0.01-0.03 of a matched pixel, so a guess that moves the view
 #: away loses to the identity
 _OUTSIDE_RESIDUAL = 0.1
+#: about how many pixels of a pair the robust scale of the residuals is estimated from (a regular
+#: subsample of the finer levels: the median of a few thousand residuals is as good a scale)
+_SCALE_PIXELS = 4096
 #: ITU-R BT.601 luma weights
 _LUMA = (0.299, 0.587, 0.114)
+
+
+class Alignment(NamedTuple):
+    """What :func:`refine_motion` returns; every field is detached and on the inputs' device.
+
+    Attributes:
+        motion: (B, S, 4, 4) refined target-to-source motions, in the dtype of ``T_init``.
+        accepted: (B, S) int64, the Levenberg-Marquardt steps each pair accepted over all levels
+            (0: the pair kept its starting motion, the first guess or the identity).
+        failed: (B, S) bool, pairs for which some iteration could not be solved: no pixel of the
+            target in view with a finite residual and gradient, or a singular or non-finite
+            normal system. Such an iteration leaves the pair's motion as it was.
+    """
+
+    motion: torch.Tensor
+    accepted: torch.Tensor
+    failed: torch.Tensor
+
+
+class _Linearisation(NamedTuple):
+    """The pairs at one motion: residuals r (N, P) (zero where not ``valid``), the mask (N, P) of
+    pixels in view with a finite residual and gradient, the Huber threshold (N, 1) of the
+    residuals, and the weighted normal equations J^T W J (N, 6, 6) and J^T W r (N, 6)."""
+
+    r: torch.Tensor
+    valid: torch.Tensor
+    delta: torch.Tensor
+    JtWJ: torch.Tensor
+    JtWr: torch.Tensor
 
 
 def _gray(image: torch.Tensor) -> torch.Tensor:
@@ -42,49 +81,89 @@ def _gray(image: torch.Tensor) -> torch.Tensor:
     return (image * weights).sum(dim=1, keepdim=True)
 
 
-def _repeat(x: torch.Tensor, n: int) -> torch.Tensor:
-    return x.repeat(n, *([1] * (x.ndim - 1)))
-
-
-def _residuals(
-    target: torch.Tensor, source: torch.Tensor, depth: torch.Tensor, T: torch.Tensor, K: torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Residuals (N, P) of the pairs under motions T (N, 4, 4), and the mask (N, P) of pixels that
-    land inside the source image with positive depth."""
-    warped, pixels = warp_source(source, depth, T, K)
-    H, W = depth.shape[-2:]
-    inside = (pixels[:, 0] >= 0) & (pixels[:, 0] <= W - 1) & (pixels[:, 1] >= 0) & (pixels[:, 1] <= H - 1)
-    return (warped - target).flatten(1), (inside & (depth[:, 0] > 0)).flatten(1)
-
-
 def _level(image: torch.Tensor, size: tuple[int, int], sigma: float) -> torch.Tensor:
+    """A pyramid level (N, 1, h, w) of grey images (N, 1, H, W): area-downsampled to ``size``, then
+    blurred by a Gaussian of std ``sigma`` pixels (radius 3 sigma, replicated border; 0: none),
+    separably, as weighted sums of shifted copies (a single-channel convolution costs more)."""
     out = F.interpolate(image, size, mode="area") if tuple(image.shape[-2:]) != size else image
     if sigma <= 0:
         return out
-    kernel = 2 * int(3 * sigma) + 1
-    return gaussian_blur2d(out, (kernel, kernel), (sigma, sigma), border_type="replicate")
+    radius = int(3 * sigma)
+    weights = get_gaussian_kernel1d(2 * radius + 1, sigma, dtype=torch.float64)[0].tolist()  # on the host
+    h, w = size
+    padded = F.pad(out, (radius, radius, radius, radius), mode="replicate")
+    rows = sum(weight * padded[..., i : i + w] for i, weight in enumerate(weights))
+    return sum(weight * rows[..., i : i + h, :] for i, weight in enumerate(weights))
+
+
+def _linearise(target: torch.Tensor, source: torch.Tensor, points: torch.Tensor, usable: torch.Tensor,
+               T: torch.Tensor, K: torch.Tensor, size: tuple[int, int]) -> _Linearisation:
+    """Residuals and normal equations (analytic Jacobians, Huber weights) of the pairs under
+    motions T (N, 4, 4).
+
+    ``target`` (N, 3, P) is the target's grey level and its x and y gradients, ``source``
+    (N, 3, h, w) the same of the source, ``points`` (N, 3, P) the target's back-projected pixels,
+    zero where ``usable`` (N, P) (a positive depth and a finite target) is false, and K (N, 3, 3)
+    the level's intrinsics (no skew). With X = T X_t, the left perturbation exp(xi) T moves X by
+    w x X + v, so dr/d(w, v) = (X x g, g) with g = (dpi/dX)^T G, dpi/dX = [[fx/Z, 0, -fx X/Z^2],
+    [0, fy/Z, -fy Y/Z^2]] and G the mean of the source's gradient at pi(X) and the target's. The
+    Huber weights enter J as their square roots.
+    """
+    h, w = size
+    N = target.shape[0]
+    X = torch.baddbmm(T[:, :3, 3:], T[:, :3, :3], points)
+    x, y, z = X.unbind(dim=1)
+    inverse_z = 1.0 / z.clamp_min(1e-7)
+    # normalised sampling coordinates (align_corners: -1 and 1 are the outer pixel centres), (N, 2, P)
+    to_grid = K[:, :2] * X.new_tensor([2.0 / max(w - 1, 1), 2.0 / max(h - 1, 1)])[:, None]
+    grid = to_grid @ X * inverse_z[:, None] - 1.0
+    finite_grid = torch.where(torch.isfinite(grid), grid, -2.0).transpose(1, 2).reshape(N, h, w, 2)
+    sampled = F.grid_sample(source, finite_grid, mode="bilinear", padding_mode="border", align_corners=True).flatten(2)
+    valid = (grid.abs().amax(dim=1) <= 1.0) & (z > 0) & usable & torch.isfinite(sampled.sum(dim=1))
+    r = torch.where(valid, sampled[:, 0] - target[:, 0], 0.0)
+    delta = _huber_threshold(r, valid)
+    root_weight = torch.where(valid, torch.clamp(delta / r.abs().clamp_min(1e-12), max=1.0).sqrt(), 0.0)
+    scale = (0.5 * inverse_z * root_weight)[:, None]
+    focal = K[:, [0, 1], [0, 1]][..., None]  # (N, 2, 1): fx, fy
+    gx, gy = torch.where(valid[:, None], (sampled[:, 1:] + target[:, 1:]) * focal * scale, 0.0).unbind(dim=1)
+    gz = -(gx * x + gy * y) * inverse_z
+    J = torch.stack([y * gz - z * gy, z * gx - x * gz, x * gy - y * gx, gx, gy, gz], dim=1)  # (X x g, g), (N, 6, P)
+    Jt = J.transpose(1, 2)
+    return _Linearisation(r, valid, delta, J @ Jt, ((r * root_weight)[:, None] @ Jt)[:, 0])
+
+
+def _with_gradient(image: torch.Tensor) -> torch.Tensor:
+    """(N, 3, h, w): a grey image (N, 1, h, w) and its central-difference x and y gradients
+    (replicated border, so one-sided halves at the edges)."""
+    padded = F.pad(image, (1, 1, 1, 1), mode="replicate")
+    dx = 0.5 * (padded[..., 1:-1, 2:] - padded[..., 1:-1, :-2])
+    dy = 0.5 * (padded[..., 2:, 1:-1] - padded[..., :-2, 1:-1])
+    return torch.cat([image, dx, dy], dim=1)
 
 
 def _huber_threshold(r: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """(N, 1) Huber threshold of residuals (N, P): 1.345 robust standard deviations (1.4826 x the
-    median absolute residual of the pixels in view)."""
-    masked = torch.where(valid, r.abs(), torch.full_like(r, float("nan")))
+    median absolute residual of the pixels in view, taken over every k-th pixel with
+    k = max(1, P // _SCALE_PIXELS))."""
+    stride = max(1, r.shape[1] // _SCALE_PIXELS)
+    masked = torch.where(valid[:, ::stride], r[:, ::stride].abs(), float("nan"))
     return (1.345 * 1.4826 * masked.nanmedian(dim=1, keepdim=True).values).nan_to_num(1e-4).clamp_min(1e-4)
 
 
 def _robust_cost(r: torch.Tensor, valid: torch.Tensor, delta: torch.Tensor, outside: float) -> torch.Tensor:
     """(N,) Huber cost over all P pixels, a pixel not in ``valid`` counting as the residual ``outside``."""
-    r = torch.where(valid, r.abs(), torch.full_like(r, outside))
-    return torch.where(r <= delta, 0.5 * r * r, delta * (r - 0.5 * delta)).sum(dim=1)
+    r = torch.where(valid, r.abs(), outside)
+    inlier = torch.minimum(r, delta)
+    return (inlier * (r - 0.5 * inlier)).sum(dim=1)  # r^2 / 2 up to delta, then linear
 
 
-def _twist_transforms(twist: torch.Tensor) -> torch.Tensor:
-    return transformation_from_parameters(twist[:, :3].contiguous(), twist[:, 3:].contiguous())
+def _keep(better: torch.Tensor, new: _Linearisation, old: _Linearisation) -> _Linearisation:
+    return _Linearisation(*(torch.where(better.view(-1, *[1] * (a.ndim - 1)), a, b) for a, b in zip(new, old)))
 
 
 def refine_motion(
     target: torch.Tensor,
-    source: torch.Tensor,
+    sources: torch.Tensor,
     depth: torch.Tensor,
     T_init: torch.Tensor,
     K: torch.Tensor,
@@ -92,22 +171,25 @@ def refine_motion(
     iterations: int = 5,
     damping: float = 1e-3,
     blur_sigma: float = 1.0,
-) -> torch.Tensor:
+) -> Alignment:
     """Refine target-to-source motions by direct photometric alignment (no gradient).
 
-    Each update left-multiplies the motion, T <- exp(xi) T with xi = (axis-angle, translation),
-    and is solved from (J^T W J + damping * diag(J^T W J)) xi = -J^T W r on the grey-level residual
-    at each pyramid level (images area-downsampled, depth bilinearly). Pairs whose step would
+    Every source of every target is aligned at once. Each update left-multiplies the motion,
+    T <- exp(xi) T with xi = (axis-angle, translation), and is solved from
+    (J^T W J + damping * diag(J^T W J)) xi = -J^T W r on the grey-level residual at each pyramid
+    level (images area-downsampled, depth bilinearly), with the analytic Jacobian J (module
+    docstring). Pixels out of view, with a non-positive or non-finite depth, or with a
+    non-finite residual or gradient (e.g. NaN image values) take no part. Pairs whose step would
     raise their cost keep their motion and get ten times the damping.
 
     Args:
-        target: (N, 3, H, W) target images in [0, 1].
-        source: (N, 3, H, W) source images.
-        depth: (N, 1, H, W) target depth, in the length unit of the translation.
-        T_init: (N, 4, 4) initial target-to-source motions (X_s = T X_t), e.g. a pose network's.
-            Each pair starts from whichever of it and the identity (no motion) has the lower
-            residual at the coarsest level, so a guess that is far off costs nothing.
-        K: (N, 3, 3) intrinsics in pixels at (H, W).
+        target: (B, 3, H, W) target images in [0, 1].
+        sources: (B, S, 3, H, W) source images, S per target.
+        depth: (B, 1, H, W) target depth, in the length unit of the translation.
+        T_init: (B, S, 4, 4) initial target-to-source motions (X_s = T X_t), e.g. a pose
+            network's. Each pair starts from whichever of it and the identity (no motion) has the
+            lower residual at the coarsest level, so a guess that is far off costs nothing.
+        K: (B, 3, 3) intrinsics in pixels at (H, W).
         levels: downsampling factors, coarse to fine (default 1/4, 1/2, full resolution).
         iterations: Gauss-Newton iterations per level (0 returns ``T_init``).
         damping: initial Levenberg-Marquardt damping.
@@ -116,94 +198,76 @@ def refine_motion(
             nonzero only at edges; the blur spreads it and widens the basin of convergence.
 
     Returns:
-        (N, 4, 4) refined motions, float32 like the inputs, detached.
+        :class:`Alignment`: the refined motions (B, S, 4, 4) and, per pair, the steps accepted
+        and whether an iteration failed.
 
     Example:
+        >>> from plnet_plugin.baseline.view_synthesis import warp_source
         >>> yy, xx = torch.meshgrid(torch.arange(32.0), torch.arange(48.0), indexing="ij")
         >>> image = (0.5 + 0.25 * torch.sin(xx / 3) * torch.cos(yy / 4)).expand(1, 3, 32, 48)
         >>> K = torch.tensor([[[40.0, 0, 23.5], [0, 40.0, 15.5], [0, 0, 1]]])
         >>> shift = transformation_from_parameters(torch.zeros(1, 3), torch.tensor([[0.05, 0.0, 0.0]]))
         >>> source, _ = warp_source(image, torch.ones(1, 1, 32, 48), torch.linalg.inv(shift), K)
-        >>> T = refine_motion(image, source, torch.ones(1, 1, 32, 48), torch.eye(4)[None], K, levels=(2, 1))
-        >>> round(T[0, 0, 3].item(), 3)
-        0.05
+        >>> out = refine_motion(image, source[:, None], torch.ones(1, 1, 32, 48), torch.eye(4)[None, None], K,
+        ...                     levels=(2, 1))
+        >>> round(out.motion[0, 0, 0, 3].item(), 3), bool(out.failed[0, 0])
+        (0.05, False)
     """
-    N = target.shape[0]
-    if not (source.shape == target.shape and depth.shape == (N, 1, *target.shape[-2:])
-            and T_init.shape == (N, 4, 4) and K.shape == (N, 3, 3)):
+    B, S = sources.shape[:2] if sources.ndim == 5 else (target.shape[0], 0)
+    if not (sources.ndim == 5 and sources.shape[2:] == target.shape[1:] and target.ndim == 4
+            and depth.shape == (B, 1, *target.shape[-2:]) and T_init.shape == (B, S, 4, 4) and K.shape == (B, 3, 3)):
         raise ValueError(
-            f"expected target/source (N,3,H,W), depth (N,1,H,W), T_init (N,4,4), K (N,3,3); got "
-            f"{tuple(target.shape)}, {tuple(source.shape)}, {tuple(depth.shape)}, {tuple(T_init.shape)}, {tuple(K.shape)}"
+            f"expected target (B,3,H,W), sources (B,S,3,H,W), depth (B,1,H,W), T_init (B,S,4,4), K (B,3,3); got "
+            f"{tuple(target.shape)}, {tuple(sources.shape)}, {tuple(depth.shape)}, {tuple(T_init.shape)}, "
+            f"{tuple(K.shape)}"
         )
     if iterations < 0 or damping <= 0 or blur_sigma < 0 or any(int(f) < 1 for f in levels):
         raise ValueError(f"iterations must be >= 0, damping > 0, blur_sigma >= 0 and levels >= 1, got "
                          f"{iterations}, {damping}, {blur_sigma}, {levels}")
+    N = B * S
     with torch.no_grad():
-        T = T_init.detach().float().clone()
+        T = T_init.detach().float().reshape(N, 4, 4).clone()
+        accepted = torch.zeros(N, dtype=torch.int64, device=T.device)
+        failed = torch.zeros(N, dtype=torch.bool, device=T.device)
         if iterations == 0:
-            return T
-        gray_t, gray_s = _gray(target.detach().float()), _gray(source.detach().float())
-        depth, K = depth.detach().float(), K.detach().float()
+            return Alignment(T.view(B, S, 4, 4).to(T_init.dtype), accepted.view(B, S), failed.view(B, S))
+        gray_t = _gray(target.detach().float())
+        gray_s = _gray(sources.detach().float().flatten(0, 1))
+        depth, K = depth.detach().float().repeat_interleave(S, 0), K.detach().float().repeat_interleave(S, 0)
         H, W = depth.shape[-2:]
-        basis = _FD_STEP * torch.eye(6, dtype=T.dtype, device=T.device)
-        perturb = _twist_transforms(basis)  # (6, 4, 4)
+        identity = torch.eye(4, dtype=T.dtype, device=T.device).expand(N, 4, 4)
         for factor in levels:
             h, w = max(H // int(factor), 1), max(W // int(factor), 1)
-            t_l, s_l = _level(gray_t, (h, w), blur_sigma), _level(gray_s, (h, w), blur_sigma)
+            t_l = _with_gradient(_level(gray_t, (h, w), blur_sigma)).flatten(2).repeat_interleave(S, 0)  # (N, 3, P)
+            s_l = _with_gradient(_level(gray_s, (h, w), blur_sigma))  # (N, 3, h, w)
             d_l = F.interpolate(depth, (h, w), mode="bilinear", align_corners=False) if (h, w) != (H, W) else depth
             K_l = scale_intrinsics(K, w / W, h / H)
+            usable = (d_l > 0).flatten(1) & torch.isfinite(t_l).all(dim=1)  # d > 0 is False for NaN too
+            points = backproject(torch.where(d_l > 0, d_l, 0.0), pixel_rays(K_l, h, w)).flatten(2)
+            lin = _linearise(t_l, s_l, points, usable, T, K_l, (h, w))
             if factor == levels[0]:
-                identity = torch.eye(4, dtype=T.dtype, device=T.device).expand(N, 4, 4)
-                r, valid = _residuals(_repeat(t_l, 2), _repeat(s_l, 2), _repeat(d_l, 2), torch.cat([T, identity]),
-                                      _repeat(K_l, 2))
-                delta = _huber_threshold(r[N:], valid[N:]).repeat(2, 1)
-                cost = _robust_cost(r, valid, delta, _OUTSIDE_RESIDUAL).view(2, N)
-                T = torch.where((cost[1] <= cost[0])[:, None, None], identity, T)
+                rest = _linearise(t_l, s_l, points, usable, identity, K_l, (h, w))
+                at_rest = _robust_cost(rest.r, rest.valid, rest.delta, _OUTSIDE_RESIDUAL)
+                start = at_rest <= _robust_cost(lin.r, lin.valid, rest.delta, _OUTSIDE_RESIDUAL)
+                T = torch.where(start[:, None, None], identity, T)
+                lin = _keep(start, rest, lin)
             lam = torch.full((N,), float(damping), dtype=T.dtype, device=T.device)
-            # the level's pairs repeated for the base motion and the six perturbed ones (7 blocks of N)
-            t_7, s_7, d_7, K_7 = (_repeat(x, 7) for x in (t_l, s_l, d_l, K_l))
             for _ in range(iterations):
-                moved = torch.cat([T, (perturb[:, None] @ T[None]).flatten(0, 1)])
-                r, valid = _residuals(t_7, s_7, d_7, moved, K_7)
-                r, valid = r.view(7, N, -1), valid.view(7, N, -1)
-                r0, mask = r[0], valid.all(dim=0)
-                J = ((r[1:] - r0) / _FD_STEP).permute(1, 2, 0)  # (N, P, 6)
-                delta = _huber_threshold(r0, valid[0])
-                weight = mask * torch.clamp(delta / r0.abs().clamp_min(1e-12), max=1.0)
-                JtW = J.transpose(1, 2) * weight[:, None]
-                Hm = JtW @ J
-                g = (JtW @ r0.unsqueeze(-1)).squeeze(-1)
-                diag = torch.diagonal(Hm, dim1=1, dim2=2).clamp_min(1e-9)
-                step = -torch.linalg.solve(Hm + torch.diag_embed(lam[:, None] * diag), g)
-                T_new = _twist_transforms(step) @ T
-                r_new, valid_new = _residuals(t_l, s_l, d_l, T_new, K_l)
-                both = valid[0] & valid_new  # compared on the pixels in view under both motions
-                better = (_robust_cost(r_new, both, delta, 0.0) < _robust_cost(r0, both, delta, 0.0)) \
-                    & torch.isfinite(step).all(dim=1)
+                diag = torch.diagonal(lin.JtWJ, dim1=1, dim2=2).clamp_min(1e-9)
+                step, info = torch.linalg.solve_ex(lin.JtWJ + torch.diag_embed(lam[:, None] * diag), -lin.JtWr)
+                solved = (info == 0) & torch.isfinite(step).all(dim=1) & lin.valid.any(dim=1)
+                step = torch.where(solved[:, None], step, 0.0)
+                T_new = transformation_from_parameters(step[:, :3].contiguous(), step[:, 3:].contiguous()) @ T
+                new = _linearise(t_l, s_l, points, usable, T_new, K_l, (h, w))
+                both = lin.valid & new.valid  # compared on the pixels in view under both motions
+                lower = _robust_cost(new.r, both, lin.delta, 0.0) < _robust_cost(lin.r, both, lin.delta, 0.0)
+                better = solved & lower
                 T = torch.where(better[:, None, None], T_new, T)
+                lin = _keep(better, new, lin)
                 lam = torch.where(better, lam * 0.5, lam * 10.0)
-        return T
-
-
-def refine_poses(
-    target: torch.Tensor, sources: torch.Tensor, depth: torch.Tensor, poses: torch.Tensor, K: torch.Tensor,
-    iterations: int,
-) -> torch.Tensor:
-    """The trainer's form of :func:`refine_motion`: every source of every sample at once.
-
-    Args:
-        target: (B, 3, H, W); sources: (B, S, 3, H, W); depth: (B, 1, H, W) target depth;
-        poses: (B, S, 4, 4) first guesses (the pose network's motions); K: (B, 3, 3);
-        iterations: Gauss-Newton iterations per level.
-
-    Returns:
-        (B, S, 4, 4) refined motions, detached, in the dtype of ``poses``.
-    """
-    B, S = poses.shape[:2]
-    return refine_motion(
-        target.repeat_interleave(S, 0), sources.flatten(0, 1), depth.repeat_interleave(S, 0),
-        poses.flatten(0, 1), K.repeat_interleave(S, 0), iterations=iterations,
-    ).view(B, S, 4, 4).to(poses.dtype)
+                accepted += better
+                failed |= ~solved
+        return Alignment(T.view(B, S, 4, 4).to(T_init.dtype), accepted.view(B, S), failed.view(B, S))
 
 
 def motion_distillation(predicted: torch.Tensor, refined: torch.Tensor, translation_scale: float) -> torch.Tensor:
