@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import torch
 
-from plnet_plugin.validation import check_finite, check_intrinsics, check_same_grid, check_tensor, tracing
+from plnet_plugin.validation import check_finite, check_intrinsics, check_same_grid, check_tensor, skip_value_checks
 
 
 def pixel_rays(K: torch.Tensor, height: int, width: int) -> torch.Tensor:
@@ -35,7 +35,7 @@ def pixel_rays(K: torch.Tensor, height: int, width: int) -> torch.Tensor:
         raise ValueError(f"height and width must be positive, got {height} x {width}")
     fx, fy = K[:, 0, 0], K[:, 1, 1]
     cx, cy, skew = K[:, 0, 2], K[:, 1, 2], K[:, 0, 1]
-    if not tracing() and ((fx == 0).any() or (fy == 0).any()):
+    if not skip_value_checks() and ((fx == 0).any() or (fy == 0).any()):
         raise ValueError("K must have non-zero focal lengths K[0, 0] and K[1, 1]")
     v = torch.arange(height, dtype=K.dtype, device=K.device).view(1, height, 1)
     u = torch.arange(width, dtype=K.dtype, device=K.device).view(1, 1, width)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from plnet_plugin.validation import check_labels
+from plnet_plugin.validation import check_labels, skip_value_checks
 
 #: pixels per point set: tetrahedra for L_pc (Eq. 9), triangles for L_lc (Eq. 10)
 PLANE_SET_SIZE, LINE_SET_SIZE = 4, 3
@@ -60,19 +60,25 @@ def _sort_by_id(labels: torch.Tensor, max_ids: int | None = None) -> tuple[torch
     On the CPU, ids below 2^16 are sorted by NumPy's stable sort, a radix sort in O(N) for 16-bit
     keys (about 7x faster than ``torch.sort`` on a batch of 12 images at 288x384); elsewhere
     ``torch.argsort``. Counts are one ``bincount`` over the batch. ``num_ids`` is ``max_ids`` when
-    given, else the largest id + 1.
+    given, else the largest id + 1. On an accelerator inside ``value_checks(False)``
+    (:mod:`plnet_plugin.validation`) the ids are not read back: they are not checked, and without
+    ``max_ids`` the counts have 2^16 entries (the ids of 16-bit label files), which gives the same
+    sets.
     """
     flat = labels.flatten(1).long()
-    low, high = (int(v) for v in torch.aminmax(flat)) if flat.numel() else (0, 0)
-    if low < 0:
-        raise ValueError(f"labels must be non-negative instance ids (0 = none), got {low}")
-    if max_ids is not None and high >= max_ids:
-        raise ValueError(f"labels must lie below max_ids={max_ids}, got {high}")
-    if flat.device.type == "cpu" and high < 2**16:
+    on_host = flat.device.type == "cpu"
+    high = None
+    if on_host or not skip_value_checks():
+        low, high = (int(v) for v in torch.aminmax(flat)) if flat.numel() else (0, 0)
+        if low < 0:
+            raise ValueError(f"labels must be non-negative instance ids (0 = none), got {low}")
+        if max_ids is not None and high >= max_ids:
+            raise ValueError(f"labels must lie below max_ids={max_ids}, got {high}")
+    if on_host and high < 2**16:
         order = torch.from_numpy(np.argsort(flat.numpy().astype(np.uint16), axis=1, kind="stable"))
     else:
         order = torch.argsort(flat, dim=1, stable=True)
-    num_ids = high + 1 if max_ids is None else max_ids
+    num_ids = max_ids if max_ids is not None else 2**16 if high is None else high + 1
     offsets = torch.arange(flat.shape[0], device=flat.device).unsqueeze(1) * num_ids
     counts = torch.bincount((flat + offsets).flatten(), minlength=flat.shape[0] * num_ids)
     return order, counts.view(flat.shape[0], num_ids)
@@ -164,7 +170,8 @@ def sample_point_sets(
     quotas[:, 1:] = allocate_sets(counts[:, 1:], num_sets)
     valid = quotas[:, 1:].sum(1) > 0
     quotas[:, 0] = torch.where(valid, 0, num_sets)
-    slot_ids = torch.repeat_interleave(torch.arange(batch * num_ids, device=device), quotas.flatten())
+    slot_ids = torch.repeat_interleave(torch.arange(batch * num_ids, device=device), quotas.flatten(),
+                                       output_size=batch * num_sets)  # num_sets per image: no read-back
     starts = (torch.cumsum(counts, dim=1) - counts).flatten()[slot_ids]
     sizes = counts.flatten()[slot_ids]
     draws = torch.rand((slot_ids.numel(), set_size), generator=generator, device=device)

@@ -6,8 +6,14 @@ wrong call fails at its entry point instead of deep inside a broadcast.
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import numpy as np
 import torch
+
+_state = threading.local()
 
 
 def check_tensor(x, name: str, ndim: int, channels: int | None = None, floating: bool = True) -> None:
@@ -31,9 +37,35 @@ def tracing() -> bool:
     return torch.compiler.is_exporting() or torch.compiler.is_compiling() or torch.jit.is_tracing()
 
 
+@contextmanager
+def value_checks(enabled: bool) -> Iterator[None]:
+    """Turn the checks that read tensor values on or off in this thread (default on).
+
+    Reading a value (a NaN, a range, a zero focal length) copies it to the host, which waits for
+    the accelerator to finish its queued work. The trainer's step runs with them off and checks
+    its loss for non-finite values once instead.
+
+    Example:
+        >>> with value_checks(False):
+        ...     check_finite(torch.tensor([float("nan")]), "x")   # not read, no error
+    """
+    previous = getattr(_state, "enabled", True)
+    _state.enabled = enabled
+    try:
+        yield
+    finally:
+        _state.enabled = previous
+
+
+def skip_value_checks() -> bool:
+    """Whether checks that read tensor values are skipped: while tracing (:func:`tracing`) or
+    inside ``value_checks(False)``."""
+    return not getattr(_state, "enabled", True) or tracing()
+
+
 def check_finite(x: torch.Tensor, name: str) -> None:
-    """Check that ``x`` holds no NaN or infinity (skipped while tracing, see :func:`tracing`)."""
-    if tracing():
+    """Check that ``x`` holds no NaN or infinity (see :func:`skip_value_checks`)."""
+    if skip_value_checks():
         return
     if not torch.isfinite(x).all():
         raise ValueError(f"{name} contains NaN or infinite values")
@@ -74,12 +106,12 @@ RANGE_TOLERANCE = 0.5 / 255
 
 
 def check_unit_range(image: torch.Tensor, name: str) -> None:
-    """Check that ``image`` holds colours in [0, 1] (skipped while tracing, see :func:`tracing`).
+    """Check that ``image`` holds colours in [0, 1] (see :func:`skip_value_checks`).
 
     A normalised image, e.g. (x - 0.45) / 0.225, gives other priors and another L_cos edge weight
     without any error, so it is refused with the range it had.
     """
-    if tracing() or image.numel() == 0:
+    if skip_value_checks() or image.numel() == 0:
         return
     low, high = float(image.min()), float(image.max())
     if low < -RANGE_TOLERANCE or high > 1 + RANGE_TOLERANCE:

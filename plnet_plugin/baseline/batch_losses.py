@@ -99,7 +99,7 @@ def batch_losses(model: nn.Module, batch: dict[str, Any], cfg: TrainConfig, pm: 
         out = {"head": head, "depth": depth, "rays": rays, "points": depth * rays,
                "warped": warped.view(B, S, *warped.shape[1:]), "poses": poses, "K": K}
         if "L_pose" in terms:
-            out["network_poses"] = network_poses
+            out["network_poses"], out["alignment"] = network_poses, alignment
         hook.plnet_after_geometry(outputs=out, batch=batch, scale=s, config=cfg)
         size = head["disp"].shape[-2:]
         image_s = target if size == (H, W) else F.interpolate(target, size, mode="area")

@@ -26,12 +26,12 @@ the pairs.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
-from kornia.filters import get_gaussian_kernel1d
 
 from plnet_plugin.baseline.view_synthesis import transformation_from_parameters
 from plnet_plugin.geometry import backproject, pixel_rays, scale_intrinsics
@@ -89,7 +89,8 @@ def _level(image: torch.Tensor, size: tuple[int, int], sigma: float) -> torch.Te
     if sigma <= 0:
         return out
     radius = int(3 * sigma)
-    weights = get_gaussian_kernel1d(2 * radius + 1, sigma, dtype=torch.float64)[0].tolist()  # on the host
+    weights = [math.exp(-0.5 * (i / sigma) ** 2) for i in range(-radius, radius + 1)]
+    weights = [weight / sum(weights) for weight in weights]
     h, w = size
     padded = F.pad(out, (radius, radius, radius, radius), mode="replicate")
     rows = sum(weight * padded[..., i : i + w] for i, weight in enumerate(weights))

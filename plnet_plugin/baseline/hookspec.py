@@ -102,8 +102,11 @@ def plnet_after_geometry(outputs: dict[str, Any], batch: dict[str, Any], scale: 
             ``"depth"`` (B,1,H,W) at the full input resolution (bilinearly upsampled for s > 0),
             ``"rays"`` (B,3,H,W) and ``"points"`` (B,3,H,W) = depth * rays at full resolution,
             ``"warped"`` (B,S,3,H,W) the S source frames warped into the target view,
-            ``"poses"`` (B,S,4,4) target-to-source transforms, ``"K"`` (B,3,3).
-            Plugins may add keys; the return value is ignored.
+            ``"poses"`` (B,S,4,4) target-to-source transforms, ``"K"`` (B,3,3); with
+            ``pose_refine``, ``"poses"`` are the refined motions, ``"network_poses"`` the pose
+            network's and ``"alignment"`` the
+            :class:`~plnet_plugin.baseline.direct_alignment.Alignment` (per-pair accepted steps
+            and failures). Plugins may add keys; the return value is ignored.
         batch: the batch on the device.
         scale: the decoder scale s.
         config: the resolved ``TrainConfig``.

@@ -70,6 +70,7 @@ from plnet_plugin.baseline.runtime import (
 )
 from plnet_plugin.baseline.sampler import ResumableSampler, seed_worker
 from plnet_plugin.baseline.sinks import RunLog
+from plnet_plugin.validation import value_checks
 
 
 class NonFiniteLossError(RuntimeError):
@@ -217,11 +218,10 @@ class Trainer:
     def to_device(self, batch: dict[str, Any]) -> dict[str, Any]:
         """Tensors to the training device, contiguous: a batch collated in the main process keeps the
         reader's memory layout (channels-last frames), one from a worker is contiguous, and the
-        convolutions round differently on the two; this keeps runs identical for any num_workers."""
-        return {
-            k: v.to(self.device, non_blocking=True).contiguous() if isinstance(v, torch.Tensor) else v
-            for k, v in batch.items()
-        }
+        convolutions round differently on the two; this keeps runs identical for any num_workers.
+        ``offsets`` stays on the host: the step reads it there (which frames the pose network pairs)."""
+        on_device = {k for k, v in batch.items() if isinstance(v, torch.Tensor) and k != "offsets"}
+        return {k: v.to(self.device, non_blocking=True).contiguous() if k in on_device else v for k, v in batch.items()}
 
     def compute_losses(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, torch.Tensor], dict[int, dict]]:
         """Forward pass and loss terms of one device batch
@@ -233,8 +233,18 @@ class Trainer:
         """
         return batch_losses(self.ddp_model, batch, self.cfg, self.pm, self.step)
 
-    def train_step(self, batch: dict[str, Any]) -> dict[str, float]:
-        """One optimiser step on a CPU batch; returns the step's scalars (``loss``, ``loss/<term>``).
+    def train_step(self, batch: dict[str, Any], log: bool = True) -> dict[str, float]:
+        """One optimiser step on a CPU batch; returns the step's scalars.
+
+        The step reads one tensor back to the host: the loss, its terms and whether the loss is
+        finite on every rank, together (``loss``, ``loss/<term>``). Inside the forward pass the
+        library's value checks are off (:func:`~plnet_plugin.validation.value_checks`), since each
+        would be a host sync; the loss's finiteness is what the step checks. With ``log`` (the
+        trainer's logged steps) the scalars also hold ``nonfinite_skipped``, the pose errors against
+        the data's camera poses (``pose/*``, ``pose_net/*``, with a pose network and ``pose_gt``),
+        the direct alignment's ``pose_refine/failed`` (pairs whose alignment failed) and
+        ``pose_refine/accepted`` (mean accepted steps per pair), and the step's target images and
+        depths are kept on the host for ``plnet_log``.
 
         A non-finite loss leaves the weights, the optimiser state and the BatchNorm statistics as
         they were (the buffers are restored from a copy taken before the forward pass).
@@ -244,14 +254,16 @@ class Trainer:
         """
         self.model.train()
         batch = self.to_device(batch)
-        self.pm.hook.plnet_on_batch(batch=batch, config=self.cfg, generator=self.generator)
-        self.optimizer.zero_grad(set_to_none=True)
-        buffers = [b.detach().clone() for b in self.model.buffers()]
-        total, terms, outputs = self.compute_losses(batch)
-        finite = all_ranks_reduce(torch.isfinite(total.detach()).float(), self.world_size)
-        scalars = {"loss": float(total.detach())}
-        scalars.update({f"loss/{k}": float(v.detach()) for k, v in terms.items()})
-        if finite.item() < 1:
+        with value_checks(False):
+            self.pm.hook.plnet_on_batch(batch=batch, config=self.cfg, generator=self.generator)
+            self.optimizer.zero_grad(set_to_none=True)
+            buffers = [b.detach().clone() for b in self.model.buffers()]
+            total, terms, outputs = self.compute_losses(batch)
+        values = torch.stack([total.detach().float(), *(v.detach().float() for v in terms.values())])
+        finite = all_ranks_reduce(torch.isfinite(values[:1]).float(), self.world_size)
+        host = torch.cat([finite, values]).tolist()  # the step's one device-to-host copy
+        scalars = {"loss": host[1]} | {f"loss/{k}": v for k, v in zip(terms, host[2:])}
+        if host[0] < 1:
             with torch.no_grad():
                 for buffer, saved in zip(self.model.buffers(), buffers):
                     buffer.copy_(saved)
@@ -278,13 +290,22 @@ class Trainer:
             self.scaler.update()
             self.scheduler.step()
         self.step += 1
+        if log:
+            scalars.update(self._logged_scalars(batch, outputs[self.cfg.scales[0]]))
+        return scalars
+
+    def _logged_scalars(self, batch: dict[str, Any], first: dict[str, Any]) -> dict[str, float]:
+        """What a logged step adds to the scalars (see :meth:`train_step`); keeps the images."""
+        scalars = {"nonfinite_skipped": float(self.nonfinite_total)}
         if self.cfg.pose == "net" and "pose_gt" in batch:
-            first = outputs[self.cfg.scales[0]]
             scalars.update(pose_scalars(batch["pose_gt"], first["poses"]))
             if "network_poses" in first:
                 scalars.update(pose_scalars(batch["pose_gt"], first["network_poses"], prefix="pose_net"))
-        self._last_images = {"color": batch["color"][:, 0].detach().cpu(), "depth": outputs[self.cfg.scales[0]]["depth"].detach().cpu()}
-        scalars["nonfinite_skipped"] = float(self.nonfinite_total)
+        if "alignment" in first:
+            alignment = first["alignment"]
+            scalars["pose_refine/failed"] = float(alignment.failed.sum())
+            scalars["pose_refine/accepted"] = float(alignment.accepted.float().mean())
+        self._last_images = {"color": batch["color"][:, 0].detach().cpu(), "depth": first["depth"].detach().cpu()}
         return scalars
 
     # ------------------------------------------------------------------ loop
@@ -350,7 +371,9 @@ class Trainer:
                             raise stop_error(self.step, signum, failure)
                         if batch is None:
                             break
-                        scalars = self.train_step(batch)
+                        upcoming = self.step + 1
+                        logged = self.is_main and (upcoming % cfg.log_every == 0 or upcoming >= self.total_steps)
+                        scalars = self.train_step(batch, log=logged)
                         toc = time.perf_counter()  # images/s include data loading
                         images = cfg.batch_size * self.world_size / max(toc - tic, 1e-9)
                         tic = toc
