@@ -7,7 +7,12 @@ line supports; 512 sets of 4 on the planes and 128 sets of 3 on the lines per im
   ceil(N * n_j / n) sets per instance, then resampling to exactly N (the reference's scheme);
 - ``vectorised``: :func:`plnet_plugin.sample_point_sets` from raw labels (one sort per batch);
 - ``vectorised_index``: the same with :func:`plnet_plugin.instance_index` computed ahead (in
-  DataLoader workers), i.e. what stays on the training step's critical path.
+  DataLoader workers), i.e. what stays on the training step's critical path;
+- ``sort_and_count``: :func:`plnet_plugin.instance_index` of both batches, the stable sort of the
+  pixels by id and the per-image histogram that ``vectorised`` adds to ``vectorised_index``.
+
+The methods run interleaved, one call each per round, and each reports its median over the
+rounds; the JSON records the load average.
 
 Run: ``python benchmarks/bench_sampling.py [--threads 1] [--repeats 20]``; writes
 ``benchmarks/results/sampling.json``.
@@ -18,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import time
 from pathlib import Path
@@ -67,14 +73,16 @@ def reference_loop(labels: np.ndarray, num_sets: int, set_size: int, rng: np.ran
     return out
 
 
-def timed(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
+def timed(fns: dict, repeats: int) -> dict[str, float]:
+    """Median seconds of each function over ``repeats`` rounds, the functions interleaved."""
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for round_ in range(repeats + 1):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            if round_:  # the first round warms up
+                times[name].append(time.perf_counter() - start)
+    return {name: float(np.median(t)) for name, t in times.items()}
 
 
 def main() -> None:
@@ -106,16 +114,17 @@ def main() -> None:
         pp.instance_index(planes[0])
         pp.instance_index(lines[0])
 
-    rows = {
-        "reference_loop": timed(loop, args.repeats),
-        "vectorised": timed(vectorised, args.repeats),
-        "vectorised_index": timed(vectorised_index, args.repeats),
-        "worker_index_per_image": timed(worker_index, args.repeats),
-    }
+    def sort_and_count():
+        pp.instance_index(planes, max_ids=64)
+        pp.instance_index(lines, max_ids=64)
+
+    load_before = os.getloadavg()
+    rows = timed({"reference_loop": loop, "vectorised": vectorised, "vectorised_index": vectorised_index,
+                  "sort_and_count": sort_and_count, "worker_index_per_image": worker_index}, args.repeats)
     print(f"keyset sampling, batch 12 x 288x384, 40 plane + 40 line instances, {args.threads} thread(s)")
     print(f"{'method':<26} {'ms / batch':>11} {'speed-up':>9}")
     for name, seconds in rows.items():
-        speed = rows["reference_loop"] / seconds if name != "worker_index_per_image" else float("nan")
+        speed = rows["reference_loop"] / seconds if name not in ("worker_index_per_image", "sort_and_count") else float("nan")
         unit = "ms / image" if name == "worker_index_per_image" else ""
         print(f"{name:<26} {seconds * 1e3:11.2f} {speed:9.1f} {unit}")
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
@@ -129,6 +138,8 @@ def main() -> None:
                 "plane_sets": [512, 4],
                 "line_sets": [128, 3],
                 "threads": args.threads,
+                "load_average_before": load_before,
+                "load_average_after": os.getloadavg(),
                 "torch": torch.__version__,
                 "machine": platform.processor() or platform.machine(),
                 "median_seconds": rows,

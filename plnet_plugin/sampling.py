@@ -57,8 +57,9 @@ def instance_index(labels: torch.Tensor, max_ids: int = 1024) -> tuple[torch.Ten
 def _sort_by_id(labels: torch.Tensor, max_ids: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Stable sort order (B, N) of pixels by id and counts (B, num_ids).
 
-    On the CPU, ids below 2^16 are sorted by NumPy's stable sort, a radix sort in O(N) for 16-bit
-    keys (about 7x faster than ``torch.sort`` on a batch of 12 images at 288x384); elsewhere
+    On the CPU, ids below 2^16 are sorted by NumPy's stable sort, a radix sort in O(N) for 8- and
+    16-bit keys (about 7x faster than ``torch.sort`` on a batch of 12 images at 288x384, and 8-bit
+    keys, ids below 256, take one pass instead of two); elsewhere
     ``torch.argsort``. Counts are one ``bincount`` over the batch. ``num_ids`` is ``max_ids`` when
     given, else the largest id + 1. On an accelerator inside ``value_checks(False)``
     (:mod:`plnet_plugin.validation`) the ids are not read back: they are not checked, and without
@@ -74,14 +75,18 @@ def _sort_by_id(labels: torch.Tensor, max_ids: int | None = None) -> tuple[torch
             raise ValueError(f"labels must be non-negative instance ids (0 = none), got {low}")
         if max_ids is not None and high >= max_ids:
             raise ValueError(f"labels must lie below max_ids={max_ids}, got {high}")
+    num_ids = max_ids if max_ids is not None else 2**16 if high is None else high + 1
+    batch = flat.shape[0]
     if on_host and high < 2**16:
-        order = torch.from_numpy(np.argsort(flat.numpy().astype(np.uint16), axis=1, kind="stable"))
+        ids = flat.numpy().astype(np.uint8 if high < 2**8 else np.uint16)  # radix sort: one byte a pass
+        order = torch.from_numpy(np.argsort(ids, axis=1, kind="stable"))
+        offsets = (np.arange(batch, dtype=np.int32) * num_ids)[:, None]  # 32-bit: half the memory traffic
+        counts = torch.from_numpy(np.bincount((ids + offsets).ravel(), minlength=batch * num_ids))
     else:
         order = torch.argsort(flat, dim=1, stable=True)
-    num_ids = max_ids if max_ids is not None else 2**16 if high is None else high + 1
-    offsets = torch.arange(flat.shape[0], device=flat.device).unsqueeze(1) * num_ids
-    counts = torch.bincount((flat + offsets).flatten(), minlength=flat.shape[0] * num_ids)
-    return order, counts.view(flat.shape[0], num_ids)
+        offsets = torch.arange(batch, device=flat.device).unsqueeze(1) * num_ids
+        counts = torch.bincount((flat + offsets).flatten(), minlength=batch * num_ids)
+    return order, counts.view(batch, num_ids)
 
 
 def allocate_sets(counts: torch.Tensor, num_sets: int) -> torch.Tensor:
