@@ -362,7 +362,9 @@ class Trainer:
                     tic = time.perf_counter()
                     batches = iter(self.make_loader(epoch, position))
                     while self.step < self.total_steps:
+                        fetch = time.perf_counter()
                         batch, failure = next_batch(batches)
+                        waited = time.perf_counter() - fetch
                         signum, failed = agree_to_stop(signals.received, failure is not None, self.world_size,
                                                        self.device)
                         if signum or failed:  # save the completed steps (rank 0, the others waiting), then stop
@@ -378,7 +380,8 @@ class Trainer:
                         images = cfg.batch_size * self.world_size / max(toc - tic, 1e-9)
                         tic = toc
                         rate = images if rate is None else 0.9 * rate + 0.1 * images
-                        scalars.update(lr=self.scheduler.get_last_lr()[0], images_per_s=rate, epoch=float(epoch))
+                        scalars.update(lr=self.scheduler.get_last_lr()[0], images_per_s=rate, epoch=float(epoch),
+                                       step_s=toc - fetch, data_wait_s=waited)
                         bar.set_postfix({k.split("/")[-1]: f"{v:.4g}" for k, v in scalars.items() if k.startswith("loss")}
                                         | {"img/s": f"{rate:.1f}"}, refresh=False)
                         bar.update(1)
