@@ -109,6 +109,9 @@ def plnet_make_depth_head(in_channels, scale, config):
         return None
     from plnet_plugin.head import PlanarHead
 
+    if config.planar_param == "disparity":
+        return PlanarHead(in_channels=in_channels, min_depth=config.min_depth, max_depth=config.max_depth,
+                          parameterisation="disparity")
     low, high = (config.min_depth, config.max_depth) if config.planar_bounds else (None, None)
     return PlanarHead(in_channels=in_channels, modulation=config.modulation, min_depth=low, max_depth=high,
                       init_depth=config.planar_init_depth)

@@ -13,6 +13,8 @@ from plnet_plugin.validation import check_intrinsics, check_same_grid, check_ten
 
 #: the reference code's guard in depth = 1 / (disp + eps)
 DISPARITY_EPS = 1e-7
+#: what the three output channels of :class:`PlanarHead` stand for
+PARAMETERISATIONS = ("coefficients", "disparity")
 
 
 class PlanarHead(nn.Module):
@@ -29,6 +31,18 @@ class PlanarHead(nn.Module):
     = 1/d'. Near a, d' ~ a + disp, so the map only shifts inverse depth by 1/max_depth until it
     saturates; planes are then planar only up to that shift.
 
+    Parameterisation: ``"coefficients"`` (default, the paper) reads the three channels as c~.
+    ``"disparity"`` reads them as the plane at the pixel given by its inverse depth and its two
+    slopes: channel 0 through Monodepth2's sigmoid map gives d in [1/max_depth, 1/min_depth]
+    (bounds required, 0.1-10 m in the trainer), channels 1 and 2 are s_x, s_y, and
+    c = (s_x, s_y, d - s_x x - s_y y) for the pixel's ray p = (x, y, 1), so that c . p = d exactly.
+    The coefficients mean what they mean in the paper (c . X = 1 on the local plane; L_cos, the
+    normals and the consistency terms take them unchanged), while the depth is conditioned like the
+    sigmoid disparity head's, whatever direction the raw output points in. Modulation does not
+    apply (d > 0 by construction). A trained disparity head converts to this head exactly
+    (:meth:`from_disparity_conv`: its convolution becomes channel 0, the slopes start at 0), which
+    is how a disparity network is fine-tuned with the planar head.
+
     Initialisation: with ``init_depth`` None (default, the paper's code) the convolution keeps
     PyTorch's random initialisation, so the head starts as a random field of planes (in the bundled
     network at 96x128 its depth spans about 3-250 m, median 8 m). With ``init_depth`` = d the
@@ -43,7 +57,10 @@ class PlanarHead(nn.Module):
         modulation: apply the angle-halving modulation (Eq. 8); False gives ReLU(c~ . p).
         min_depth: lower depth bound in metres, or None.
         max_depth: upper depth bound in metres, or None.
-        init_depth: starting depth in metres of a plane initialisation, or None (random init).
+        init_depth: starting depth in metres of a plane initialisation, or None (random init);
+            ``"coefficients"`` only.
+        parameterisation: ``"coefficients"`` (c~, Eq. 6 and 8) or ``"disparity"`` (sigmoid inverse
+            depth and two slopes; needs ``min_depth`` and ``max_depth``).
 
     Shape:
         - features: (B, C, H, W) float.
@@ -68,8 +85,13 @@ class PlanarHead(nn.Module):
         min_depth: float | None = None,
         max_depth: float | None = None,
         init_depth: float | None = None,
+        parameterisation: str = "coefficients",
     ) -> None:
         super().__init__()
+        if parameterisation not in PARAMETERISATIONS:
+            raise ValueError(f"parameterisation must be one of {PARAMETERISATIONS}, got {parameterisation!r}")
+        if parameterisation == "disparity" and (min_depth is None or init_depth is not None):
+            raise ValueError("parameterisation='disparity' needs min_depth and max_depth and takes no init_depth")
         if int(in_channels) < 1:
             raise ValueError(f"in_channels must be positive, got {in_channels}")
         if (min_depth is None) != (max_depth is None):
@@ -77,6 +99,7 @@ class PlanarHead(nn.Module):
         if min_depth is not None and not 0 < min_depth < max_depth:
             raise ValueError(f"need 0 < min_depth < max_depth, got {min_depth}, {max_depth}")
         self.modulation = modulation
+        self.parameterisation = parameterisation
         self.min_depth = min_depth
         self.max_depth = max_depth
         if init_depth is not None and not init_depth > 0:
@@ -94,13 +117,60 @@ class PlanarHead(nn.Module):
         low, high = 1.0 / self.max_depth, 1.0 / self.min_depth
         return low + (high - low) * torch.tanh(disp / (high - low))
 
+    @classmethod
+    def from_disparity_conv(cls, conv: nn.Conv2d, min_depth: float, max_depth: float) -> "PlanarHead":
+        """The ``"disparity"`` head that predicts what a trained sigmoid disparity head predicts.
+
+        ``conv`` is the head's 3x3 convolution (reflection-padded, one output channel, sigmoid
+        mapped to [1/max_depth, 1/min_depth], as Monodepth2's ``dispconv``). Its weights become
+        channel 0; the slope channels start at zero, so the first prediction is the disparity
+        head's depth exactly, with fronto-parallel planes, and training takes it from there.
+
+        Example:
+            >>> conv = nn.Conv2d(8, 1, 3)
+            >>> head = PlanarHead.from_disparity_conv(conv, 0.1, 10.0)
+            >>> feats = torch.randn(1, 8, 6, 8)
+            >>> rays = torch.ones(1, 3, 6, 8)
+            >>> want = 1 / (0.1 + 9.9 * torch.sigmoid(conv(nn.ReflectionPad2d(1)(feats))))
+            >>> bool(torch.allclose(head(feats, rays)["depth"], want, rtol=1e-5))
+            True
+        """
+        if conv.out_channels != 1 or conv.kernel_size != (3, 3):
+            raise ValueError(f"conv must be a 3x3 convolution with one output channel, got {conv}")
+        head = cls(conv.in_channels, min_depth=min_depth, max_depth=max_depth, parameterisation="disparity")
+        head.load_disparity_conv(conv.weight, conv.bias)
+        return head
+
+    def load_disparity_conv(self, weight: torch.Tensor, bias: torch.Tensor) -> None:
+        """Set channel 0 of a ``"disparity"`` head to a disparity head's (1, C, 3, 3) weight and (1,)
+        bias, and the slope channels to zero (see :meth:`from_disparity_conv`)."""
+        if self.parameterisation != "disparity":
+            raise ValueError("load_disparity_conv needs parameterisation='disparity'")
+        conv = self.conv[1]
+        if tuple(weight.shape) != (1, *conv.weight.shape[1:]) or tuple(bias.shape) != (1,):
+            raise ValueError(f"weight (1, {conv.in_channels}, 3, 3) and bias (1,) expected, "
+                             f"got {tuple(weight.shape)} and {tuple(bias.shape)}")
+        with torch.no_grad():
+            conv.weight.zero_()
+            conv.bias.zero_()
+            conv.weight[:1].copy_(weight)
+            conv.bias[:1].copy_(bias)
+
     def forward(self, features: torch.Tensor, rays: torch.Tensor) -> dict[str, torch.Tensor]:
         check_tensor(features, "features", 4)
         check_tensor(rays, "rays", 4, channels=3)
         check_same_grid(features, "features", rays, "rays", broadcast_batch=True)
         raw = self.conv(features)
-        coeff, disp = coefficients_to_disparity(raw, rays.to(raw.dtype), modulation=self.modulation)
-        disp = self.bound_disparity(disp)
+        if self.parameterisation == "disparity":
+            low, high = 1.0 / self.max_depth, 1.0 / self.min_depth
+            disp = low + (high - low) * torch.sigmoid(raw[:, :1])
+            slopes = raw[:, 1:]
+            rays = rays.to(raw.dtype)
+            offset = disp - (slopes * rays[:, :2]).sum(1, keepdim=True)
+            coeff = torch.cat([slopes, offset], dim=1)
+        else:
+            coeff, disp = coefficients_to_disparity(raw, rays.to(raw.dtype), modulation=self.modulation)
+            disp = self.bound_disparity(disp)
         return {
             "raw": raw,
             "coeff": coeff,
@@ -183,6 +253,7 @@ def wrap_depth_net(
     min_depth: float | None = None,
     max_depth: float | None = None,
     init_depth: float | None = None,
+    parameterisation: str = "coefficients",
 ) -> PlanarDepthNet:
     """Attach :class:`PlanarHead` to named feature layers of an existing depth network.
 
@@ -194,7 +265,8 @@ def wrap_depth_net(
         net: any module whose ``forward(image)`` runs the named layers.
         feature_modules: {scale: dotted module name}, e.g. ``{0: "decoder.upconv_0_1"}``.
         in_channels: channels of those layers' outputs, one int for all or {scale: C}.
-        modulation, min_depth, max_depth, init_depth: passed to each :class:`PlanarHead`.
+        modulation, min_depth, max_depth, init_depth, parameterisation: passed to each
+            :class:`PlanarHead`.
 
     Returns:
         A :class:`PlanarDepthNet` whose ``forward(image, rays)`` returns
@@ -220,7 +292,7 @@ def wrap_depth_net(
         channels = {scale: int(in_channels) for scale in feature_modules}
     heads = {
         scale: PlanarHead(channels[scale], modulation=modulation, min_depth=min_depth, max_depth=max_depth,
-                          init_depth=init_depth)
+                          init_depth=init_depth, parameterisation=parameterisation)
         for scale in feature_modules
     }
     return PlanarDepthNet(net, heads, feature_modules)

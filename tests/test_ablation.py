@@ -148,6 +148,50 @@ def test_planar_bounds_reach_the_planar_rows_and_runs_stored_without_them_stay_w
     assert trained == [True]
 
 
+def test_planar_param_reaches_the_planar_rows_and_brings_its_own_bounds_and_start(tmp_path):
+    """A ``"disparity"`` planar head takes the budget's depth range and neither the bounds nor the
+    plane start of a head of coefficients; the disparity rows and stored runs are unaffected."""
+    budget = AblationBudget(steps=7, disparity_range=(0.5, 20.0), planar_bounds=True, planar_init_depth=3.0,
+                            planar_param="disparity")
+    planar = ablation.row_config("l", 0, budget, tmp_path, tmp_path / "l", progress=False)
+    assert planar.planar_param == "disparity" and (planar.min_depth, planar.max_depth) == (0.5, 20.0)
+    assert not planar.planar_bounds and planar.planar_init_depth is None
+    assert ablation.row_config("b", 0, budget, tmp_path, tmp_path / "b", progress=False).head == "disparity"
+    demo = runs.train_config({}, 0, DemoBudget(steps=7, planar_param="disparity"), tmp_path, tmp_path / "d",
+                             progress=False)
+    assert demo.planar_param == "disparity" and not demo.planar_bounds
+    default = ablation.row_config("l", 0, AblationBudget(steps=7), tmp_path, tmp_path / "l0", progress=False)
+    identity = runs.run_identity(default)
+    identity.pop("planar_param")
+    from plnet_plugin.baseline.checkpoint import stored_config
+
+    assert runs._computed(stored_config(identity)) == runs._computed(runs.run_identity(default))
+    with pytest.raises(ValueError, match="planar_param"):
+        AblationBudget(planar_param="normals")
+
+
+def test_finetune_arms_start_from_the_start_weights_with_their_rows(tmp_path):
+    """benchmarks/finetune_priors.py: control is (b), d adds L_pc and L_lc to the disparity head,
+    planar is row (l) on the disparity-parameterised planar head; all start from the same file and
+    share the seed, hence the batches."""
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "benchmarks" / "finetune_priors.py"
+    spec = importlib.util.spec_from_file_location("finetune_priors", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    tune = AblationBudget(steps=300, seeds=(0,), planar_param="disparity")
+    start = tmp_path / "runs" / "b_seed0" / "model.pt"
+    configs = {arm: module.arm_config(arm, 2, tune, tmp_path, tmp_path, start, 100, False) for arm in module.ARMS}
+    assert all(c.init == str(start) and c.seed == 2 and c.max_steps == 300 for c in configs.values())
+    assert configs["control"].head == "disparity" and configs["control"].w_pc == 0
+    assert configs["d"].head == "disparity" and (configs["d"].w_pc, configs["d"].w_lc) == (2.0, 0.5)
+    assert configs["d"].prior_warmup == 100 and configs["control"].prior_warmup == 0
+    planar = configs["planar"]
+    assert planar.head == "planar" and planar.planar_param == "disparity" and planar.w_smooth == 0.2
+    assert (planar.min_depth, planar.max_depth) == (configs["control"].min_depth, configs["control"].max_depth)
+
+
 def test_table_means_spread_and_relative_change():
     rows = [_row("b", 0, "exact", 0.2), _row("b", 1, "exact", 0.4), _row("l", 0, "exact", 0.15),
             _row("l", 0, "pseudo", 9.0)]

@@ -136,6 +136,43 @@ def test_planar_head_plane_initialisation_starts_on_the_fronto_parallel_plane():
                                torch.tensor([[4.0 / (1 + float(rays[0, :, 6, 8].norm()))]]), rtol=1e-5, atol=0)
 
 
+def test_disparity_parameterisation_keeps_each_point_on_its_plane_within_the_depth_range():
+    """c . X = 1 at every predicted point X = depth p (the local plane passes through it), depth in
+    [min_depth, max_depth], the slope channels are the raw ones, and L_cos reaches the slopes."""
+    torch.manual_seed(0)
+    rays = pp.pixel_rays(K, 12, 16)
+    head = pp.PlanarHead(in_channels=16, min_depth=0.5, max_depth=20.0, parameterisation="disparity")
+    with torch.no_grad():
+        head.conv[1].weight.mul_(30)  # raw outputs far past the sigmoid's middle and in every direction
+    out = head(torch.randn(2, 16, 12, 16), rays)
+    points = pp.backproject(out["depth"], rays)
+    torch.testing.assert_close((out["coeff"] * points).sum(1), torch.ones(2, 12, 16), rtol=1e-5, atol=1e-5)
+    assert out["depth"].min() >= 0.5 and out["depth"].max() <= 20.0
+    assert out["raw"][:, 0].abs().max() > 10
+    torch.testing.assert_close(out["coeff"][:, :2], out["raw"][:, 1:])
+    pp.planar_smoothness(out["coeff"], torch.rand(2, 3, 12, 16)).backward()
+    assert head.conv[1].weight.grad[1:].abs().sum() > 0
+    with pytest.raises(ValueError, match="min_depth and max_depth"):
+        pp.PlanarHead(4, parameterisation="disparity")
+    with pytest.raises(ValueError, match="parameterisation"):
+        pp.PlanarHead(4, parameterisation="normals")
+
+
+def test_a_disparity_head_becomes_a_planar_head_with_the_same_depth():
+    from plnet_plugin.baseline.decoder import DisparityHead
+
+    torch.manual_seed(1)
+    disparity = DisparityHead(16, 0.1, 10.0)
+    feats = torch.randn(2, 16, 12, 16)
+    planar = pp.PlanarHead.from_disparity_conv(disparity.conv, 0.1, 10.0)
+    out = planar(feats, pp.pixel_rays(K, 12, 16))
+    torch.testing.assert_close(out["depth"], disparity(feats)["depth"], rtol=1e-5, atol=1e-6)
+    normals = out["normal"]
+    torch.testing.assert_close(normals, torch.tensor([0.0, 0.0, -1.0]).view(1, 3, 1, 1).expand_as(normals))
+    with pytest.raises(ValueError, match="one output channel"):
+        pp.PlanarHead.from_disparity_conv(nn.Conv2d(16, 3, 3), 0.1, 10.0)
+
+
 def test_planar_head_argument_errors():
     with pytest.raises(ValueError, match="min_depth"):
         pp.PlanarHead(4, min_depth=0.1)

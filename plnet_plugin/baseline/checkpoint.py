@@ -33,12 +33,12 @@ REQUIRED_KEYS = ("step", "epoch", "config", "model", "optimizer", "scheduler", "
 
 #: config fields that change the network or the meaning of its weights; a resume must match them
 ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frames", "modulation", "min_depth", "max_depth",
-                       "planar_bounds", "pose", "pose_translation_scale")
+                       "planar_bounds", "planar_param", "pose", "pose_translation_scale")
 
 #: fields a stored config may lack, with the value that rebuilds the run that stored it: a run
-#: whose config has no ``planar_bounds`` or ``planar_init_depth`` trained an unbounded planar
-#: head from PyTorch's random initialisation
-STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None}
+#: whose config has no ``planar_bounds``, ``planar_init_depth`` or ``planar_param`` trained an
+#: unbounded planar head of coefficients from PyTorch's random initialisation
+STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None, "planar_param": "coefficients"}
 
 
 def stored_config(values: dict[str, Any]) -> dict[str, Any]:

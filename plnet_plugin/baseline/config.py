@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from plnet_plugin.data.registry import TRAINING_READERS
+from plnet_plugin.head import PARAMETERISATIONS as PLANAR_PARAMS
 
 METHODS = ("baseline", "plnet")
 #: training dataset names (:data:`plnet_plugin.data.registry.TRAINING_READERS`)
@@ -95,6 +96,10 @@ class TrainConfig:
     planar_init_depth: float | None = _opt(None, "planar head: start every pixel on the fronto-parallel plane at this "
                                                  "depth in metres (zero weights) instead of PyTorch's random init "
                                                  "(none: random, the reference code)")
+    planar_param: str = _opt("coefficients", "planar head: what its three channels predict: the plane coefficients "
+                                             "c~ (Eq. 6 and 8, the paper) or a sigmoid inverse depth in [1/max_depth, "
+                                             "1/min_depth] and the plane's two slopes (c . p = that inverse depth)",
+                             PLANAR_PARAMS)
     pose: str = _opt("net", "camera motion for view synthesis: the pose network, or the data's ground-truth "
                             "poses (synthetic data; a control that isolates the depth terms, metric depth)",
                      POSE_SOURCES)
@@ -131,8 +136,12 @@ class TrainConfig:
     lr_decay_epochs: list[int] | None = _opt(None, "epochs after which lr is multiplied by lr_gamma", nargs="+")
     lr_gamma: float = _opt(0.1, "lr decay factor")
     max_steps: int | None = _opt(None, "stop after this many steps (overrides epochs)", flag=("--steps", "--max-steps"))
-    init: str | None = _opt(None, "start from the weights of this checkpoint with a fresh optimiser and schedule "
-                                  "(e.g. 5-frame fine-tuning from a 3-frame run)")
+    init: str | None = _opt(None, "fine-tune: start from these weights with a fresh optimiser and schedule: a "
+                                  "checkpoint, a run's model.pt (depth only), a state dict of the depth network or a "
+                                  "Monodepth2 model folder; a disparity head goes into --planar-param disparity "
+                                  "exactly")
+    init_pose: str | None = _opt(None, "with --init: the pose network's weights when the --init file has none (a "
+                                       "checkpoint or a state dict; default: a fresh pose network)")
     seed: int = _opt(0, "seed of every random draw (data order, augmentation, keysets, init)")
     device: str = _opt("auto", "cpu, cuda, cuda:N or auto")
     amp: bool = _opt(False, "mixed precision (CUDA only)")
@@ -204,6 +213,9 @@ class TrainConfig:
             raise ValueError(f"pose_translation_scale must be > 0, got {self.pose_translation_scale}")
         if self.planar_init_depth is not None and not self.planar_init_depth > 0:
             raise ValueError(f"planar_init_depth must be > 0 metres, got {self.planar_init_depth}")
+        if self.planar_param == "disparity" and (self.planar_init_depth is not None or self.planar_bounds):
+            raise ValueError("planar_param='disparity' is bounded by min_depth/max_depth and starts from its own "
+                             "init: it takes neither planar_init_depth nor planar_bounds")
         if self.pose_refine is not None and self.pose_refine < 0:
             raise ValueError(f"pose_refine must be >= 0, got {self.pose_refine}")
         if self.keep_checkpoints is not None and self.keep_checkpoints < 0:

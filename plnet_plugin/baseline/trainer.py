@@ -16,9 +16,11 @@ exactly.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import random
 import shutil
+import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -42,6 +44,7 @@ from plnet_plugin.baseline.checkpoint import (
 )
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.dataset import build_dataset
+from plnet_plugin.baseline.initialisation import initialise
 from plnet_plugin.baseline.interruption import (
     StopSignals,
     agree_to_stop,
@@ -186,11 +189,12 @@ class Trainer:
         prune_step_checkpoints(self.ckpt_dir, self.cfg.keep_checkpoints)
 
     def initialise_from(self, path: Path) -> None:
-        """Load only the depth + pose weights of a checkpoint (``--init``); the optimiser, schedule,
-        step and RNG states start fresh. The number of frames may differ (3 -> 5 fine-tuning)."""
-        ckpt = load_checkpoint(path, self.device, required=("config", "model"))
-        check_compatible(path, ckpt["config"], self.cfg, ignore=("frames",))
-        load_state(self.model, ckpt["model"], "model", path)
+        """Fine-tuning (``--init``, ``--init-pose``): the weights of another run or framework
+        (:mod:`~plnet_plugin.baseline.initialisation`); the optimiser, schedule, step and RNG
+        states start fresh. Says where each network's weights came from on stderr."""
+        for note in initialise(self.model, dataclasses.replace(self.cfg, init=str(path))):
+            if self.is_main:
+                print(f"init: {note}", file=sys.stderr)
 
     def resume(self, path: Path) -> None:
         """Continue from ``path``: weights, optimiser, scheduler, RNG states and data position.

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass
 
-from plnet_plugin.baseline.config import POSE_SOURCES
+from plnet_plugin.baseline.config import PLANAR_PARAMS, POSE_SOURCES
 from plnet_plugin.data.synthetic.trajectory import CAMERA_MOTIONS
 
 
@@ -45,6 +45,8 @@ def check_budget(budget) -> None:
         raise ValueError(f"camera must be one of {tuple(CAMERA_MOTIONS)}, got {budget.camera!r}")
     if budget.frame_step is not None and budget.frame_step < 1:
         raise ValueError(f"frame_step must be >= 1, got {budget.frame_step!r}")
+    if getattr(budget, "planar_param", "coefficients") not in PLANAR_PARAMS:
+        raise ValueError(f"planar_param must be one of {PLANAR_PARAMS}, got {budget.planar_param!r}")
     if budget.planar_init_depth is not None and not budget.planar_init_depth > 0:
         raise ValueError(f"planar_init_depth must be > 0 metres or None, got {budget.planar_init_depth!r}")
     if getattr(budget, "prior_warmup", 0) < 0:
@@ -97,6 +99,9 @@ class AblationBudget:
         planar_init_depth: ``TrainConfig.planar_init_depth`` of the planar rows: they start as a
             fronto-parallel plane at this depth (metres; None: PyTorch's random init, the
             reference code).
+        planar_param: ``TrainConfig.planar_param`` of the planar rows: ``"coefficients"`` (the
+            paper's c~) or ``"disparity"`` (a sigmoid inverse depth in ``disparity_range`` and two
+            plane slopes; ``PlanarHead``'s docstring).
         plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
             ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
             L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
@@ -126,6 +131,7 @@ class AblationBudget:
     pose_refine: int | None = None
     planar_bounds: bool = False
     planar_init_depth: float | None = None
+    planar_param: str = "coefficients"
 
     def __post_init__(self) -> None:
         check_budget(self)
@@ -161,6 +167,9 @@ class DemoBudget:
         planar_init_depth: ``TrainConfig.planar_init_depth`` of PLNet: its planar head starts as a
             fronto-parallel plane at this depth (default 3 m, about the rooms' median; None:
             PyTorch's random init, the reference code).
+        planar_param: ``TrainConfig.planar_param`` of PLNet (``"coefficients"``, the paper's c~, or
+            ``"disparity"``, a sigmoid inverse depth in ``disparity_range`` and two plane slopes;
+            the latter takes neither ``planar_bounds`` nor ``planar_init_depth``).
         camera: camera-motion preset of the rendered rooms (``CAMERA_MOTIONS``): ``"walk"``
             (walking pace, steady heading) or ``"handheld"`` (slow, turning to face the room, whose
             flow is mostly rotation; docs/synthetic.md).
@@ -191,6 +200,7 @@ class DemoBudget:
     workers: int = 2
     planar_bounds: bool = True
     planar_init_depth: float | None = 3.0
+    planar_param: str = "coefficients"
 
     def __post_init__(self) -> None:
         check_budget(self)
@@ -237,6 +247,9 @@ def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudg
                         metavar="METRES|none",
                         help="start the planar head as a fronto-parallel plane at this depth (none: PyTorch's random "
                              "init, the reference code)" + ("" if defaults.planar_init_depth else " (default: none)"))
+    parser.add_argument("--planar-param", choices=PLANAR_PARAMS, default=defaults.planar_param,
+                        help="what the planar head predicts: the paper's plane coefficients c~, or a sigmoid inverse "
+                             "depth in --disparity-range and two plane slopes" + f" (default: {defaults.planar_param})")
     parser.add_argument("--camera", choices=tuple(CAMERA_MOTIONS), default=defaults.camera,
                         help="camera motion of the rendered rooms: walk (walking pace, steady heading) or handheld "
                              "(slow, turning to face the room: mostly rotation)")
@@ -249,4 +262,5 @@ def budget_arguments(args: argparse.Namespace) -> dict:
             "lr": args.lr, "train_scenes": args.train_scenes, "train_frames": args.train_frames,
             "test_scenes": args.test_scenes, "test_frames": args.test_frames, "frame_step": args.frame_step,
             "pose": args.pose, "disparity_range": tuple(args.disparity_range), "camera": args.camera,
-            "planar_bounds": args.planar_bounds, "planar_init_depth": args.planar_init_depth}
+            "planar_bounds": args.planar_bounds, "planar_init_depth": args.planar_init_depth,
+            "planar_param": args.planar_param}

@@ -75,10 +75,14 @@ def _mean_spread(values: list[float]) -> tuple[float, float]:
     return float(array.mean()), float(array.std()) if len(array) > 1 else float("nan")
 
 
-def format_table(rows: list[dict], protocol: str) -> str:
-    """Table 3's layout for one protocol: mean over seeds (± population std when >1 seed)."""
+def format_table(rows: list[dict], protocol: str, labels: dict[str, str] | None = None) -> str:
+    """Table 3's layout for one protocol: mean over seeds (± population std when >1 seed).
+
+    ``labels`` ({row id: label}, in table order) names the rows; default the reference row and
+    Table 3's rows with :data:`ROW_LABELS`."""
+    labels = labels or {row: ROW_LABELS[row] for row in (REFERENCE_ROW, *ROWS)}
     lines = ["| ID | Methods | seeds | " + " | ".join(HEADERS) + " |", "|---" * (len(HEADERS) + 3) + "|"]
-    for row in (REFERENCE_ROW, *ROWS):
+    for row, label in labels.items():
         chosen = [r for r in rows if r["row"] == row and r["protocol"] == protocol]
         if not chosen:
             continue
@@ -87,7 +91,7 @@ def format_table(rows: list[dict], protocol: str) -> str:
             mean, spread = _mean_spread([r[metric] for r in chosen])
             cells.append(f"{mean:.4f}" + (f" ± {spread:.4f}" if math.isfinite(spread) else ""))
         seeds = "-" if row == REFERENCE_ROW else str(len(chosen))
-        lines.append(f"| ({row}) | {ROW_LABELS[row]} | {seeds} | " + " | ".join(cells) + " |")
+        lines.append(f"| ({row}) | {label} | {seeds} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -40,9 +40,9 @@ def prepare_data(root: str | Path, budget, progress: bool = True) -> Path:
 def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, progress: bool = True,
                  method: str = "plnet", prior_warmup: int = 0, plugins: tuple[str, ...] = ()):
     """The resolved TrainConfig of one run: ``method``'s preset, the budget, then ``overrides``;
-    then, from the budget, ``planar_bounds`` and ``planar_init_depth`` when the head is the planar
-    head, ``disparity_range`` as the depth range of the sigmoid disparity head or of the bounded
-    planar head, and ``prior_warmup`` when the run has L_pc or L_lc. ``plugins`` are registered
+    then, from the budget, ``planar_param``, ``planar_bounds`` and ``planar_init_depth`` when the
+    head is the planar head (the last two only for a head of coefficients), ``disparity_range`` as the depth range of the sigmoid disparity head
+    or of the bounded planar head (a ``"disparity"`` planar head is always bounded), and ``prior_warmup`` when the run has L_pc or L_lc. ``plugins`` are registered
     in the run."""
     from plnet_plugin.baseline.config import TrainConfig
 
@@ -57,9 +57,11 @@ def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, prog
     values.update(overrides)
     config = TrainConfig(**values).resolve()
     if config.head == "planar":
-        config = dataclasses.replace(config, planar_bounds=budget.planar_bounds,
-                                     planar_init_depth=budget.planar_init_depth)
-    if config.head == "disparity" or config.planar_bounds:
+        own_init = budget.planar_param == "disparity"
+        config = dataclasses.replace(config, planar_param=budget.planar_param,
+                                     planar_bounds=budget.planar_bounds and not own_init,
+                                     planar_init_depth=None if own_init else budget.planar_init_depth)
+    if config.head == "disparity" or config.planar_bounds or config.planar_param == "disparity":
         low, high = budget.disparity_range
         config = dataclasses.replace(config, min_depth=low, max_depth=high).resolve()
     config = dataclasses.replace(config, prior_warmup=prior_warmup if config.w_pc or config.w_lc else 0).resolve()

@@ -1,0 +1,106 @@
+"""Fine-tuning a trained network with the priors: does the depth get better, and the geometry flatter?
+
+One start, a row-(b) network trained self-supervised under the ablation's budget (the run of
+``plnet ablate --rows b --seeds S --steps 1200 --prior-warmup 600 --work WORK``, reused from WORK
+when it is there), continues for ``--steps`` more steps in three arms, each from the start's
+depth-only weights (``plnet train --init WORK/runs/b_seedS/model.pt``; the pose network starts
+fresh in every arm) with the same seeds, hence the same batches:
+
+- ``control``: row (b) continued (disparity head, L_pe + L_ds);
+- ``d``: the same disparity head plus L_pc and L_lc (Table 3 row (d)), what ``with_priors`` and
+  the Monodepth2 adapter add to a user's network;
+- ``planar``: the planar head of ``--planar-param disparity`` with L_cos, L_pc and L_lc (row (l)),
+  whose first prediction is the start's depth exactly (``PlanarHead.from_disparity_conv``).
+
+Every run and the start are evaluated on the 32 held-out rooms under both protocols. Writes
+``OUT/NAME.json`` (``start``: the start's rows; ``arms``: {arm: per-seed rows}; ``budget``,
+``command``) and ``OUT/NAME.md``. Example::
+
+    OMP_NUM_THREADS=1 python benchmarks/finetune_priors.py --work WORK --steps 300 --seeds 0 1 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from plnet_plugin.experiments.ablation import row_config
+from plnet_plugin.experiments.budget import AblationBudget
+from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, format_table, relative_change, result_rows
+from plnet_plugin.experiments.runs import evaluate_checkpoint, prepare_data, train_config, train_run
+
+#: arm -> the Table 3 row it continues as
+ARMS = {"control": "b", "d": "d", "planar": "l"}
+LABELS = {"start": "start: (b) after the start's steps", "control": "control: (b) continued",
+          "d": "(d): disparity head + L_pc + L_lc", "planar": "planar: PlanarHead (disparity) + L_cos + L_pc + L_lc"}
+
+
+def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path, start: Path, prior_warmup: int,
+               progress: bool = True):
+    """The resolved TrainConfig of one fine-tuning run: the arm's Table 3 row under ``tune`` (whose
+    ``planar_param`` the planar arm takes), started from the weights ``start``."""
+    return train_config({**ROWS[ARMS[arm]], "init": str(start)}, seed, tune, data, work / "finetune" / f"{arm}_seed{seed}",
+                        progress, prior_warmup=prior_warmup)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--work", type=Path, required=True, help="data, the start run and the fine-tuned runs")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results"), help="where the results go")
+    parser.add_argument("--name", default="finetune_priors", help="file name stem of the results")
+    parser.add_argument("--steps", type=int, default=300, help="fine-tuning steps of every arm")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="fine-tuning seeds")
+    parser.add_argument("--arms", nargs="+", choices=list(ARMS), default=list(ARMS), help="arms to run")
+    parser.add_argument("--start-steps", type=int, default=1200, help="steps of the start run (row (b))")
+    parser.add_argument("--start-seed", type=int, default=0, help="seed of the start run")
+    parser.add_argument("--prior-warmup", type=int, default=100,
+                        help="steps over which L_pc and L_lc ramp up from 0 in the fine-tuning arms that have them")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    args = parser.parse_args(argv)
+    tic = time.perf_counter()
+    budget = AblationBudget(steps=args.start_steps, seeds=(args.start_seed,), prior_warmup=600)
+    data = prepare_data(args.work / "data", budget, args.progress)
+    labels = args.work / "pseudo_labels"
+    start = train_run(row_config("b", args.start_seed, budget, data,
+                                 args.work / "runs" / f"b_seed{args.start_seed}", args.progress))
+    report = {"start": result_rows(evaluate_checkpoint(start, data, budget, args.progress, prior_cache=labels),
+                                   row="start", seed=args.start_seed),
+              "arms": {}, "command": "python benchmarks/finetune_priors.py "
+              + shlex.join(argv or sys.argv[1:]).replace(str(args.work), "WORK").replace(str(args.out), "OUT"),
+              "start_run": {"row": "b", "seed": args.start_seed, "steps": args.start_steps},
+              "finetune": {"steps": args.steps, "seeds": args.seeds, "prior_warmup": args.prior_warmup,
+                           "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": "fresh"}}
+    tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity")
+    report["budget"] = dataclasses.asdict(tune)
+    for seed in args.seeds:
+        for arm in args.arms:
+            config = arm_config(arm, seed, tune, data, args.work, start, args.prior_warmup, args.progress)
+            evaluation = evaluate_checkpoint(train_run(config), data, tune, args.progress, prior_cache=labels)
+            report["arms"].setdefault(arm, []).extend(result_rows(evaluation, row=arm, seed=seed))
+    rows = report["start"] + [r for arm in report["arms"].values() for r in arm]
+    report["relative_change_vs_control"] = {
+        arm: {p: relative_change(rows, p, base="control", other=arm) for p in PROTOCOLS}
+        for arm in report["arms"] if arm != "control"}
+    report["seconds"] = time.perf_counter() - tic
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / f"{args.name}.json").write_text(json.dumps(report, indent=2) + "\n")
+    text = [f"# Fine-tuning a trained (b) network with the priors\n\nCommand: `{report['command']}`\n",
+            f"Start: row (b), seed {args.start_seed}, {args.start_steps} steps; every arm continues "
+            f"{args.steps} steps from its depth weights (fresh pose network), seeds {args.seeds}, L_pc / L_lc "
+            f"ramped in over {args.prior_warmup} steps.\n"]
+    for protocol in PROTOCOLS:
+        text.append(f"## {protocol} instances\n\n{format_table(rows, protocol, LABELS)}\n")
+        for arm, change in report["relative_change_vs_control"].items():
+            text.append(f"{arm} vs control: " + ", ".join(f"{k} {v:+.1%}" for k, v in change[protocol].items()) + "\n")
+    (args.out / f"{args.name}.md").write_text("\n".join(text))
+    print("\n".join(text))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
