@@ -106,7 +106,8 @@ def test_monodepth2_names_cover_the_bundled_decoder():
 
 
 def test_a_monodepth2_model_folder_starts_the_bundled_network(tmp_path, video, trained):
-    """encoder.pth + depth.pth in Monodepth2's names (with its extra entries) load every weight."""
+    """encoder.pth + depth.pth in Monodepth2's names (with its extra entries and torchvision's unused
+    classifier) load every weight."""
     ours = {k.removeprefix("depth."): v for k, v in trained.model.state_dict().items() if k.startswith("depth.")}
     inverse = {}
     for index in range(10):
@@ -116,7 +117,8 @@ def test_a_monodepth2_model_folder_starts_the_bundled_network(tmp_path, video, t
     inverse.update({f"decoder.heads.0.conv.{kind}": f"decoder.10.conv.{kind}" for kind in ("weight", "bias")})
     folder = tmp_path / "weights_19"
     folder.mkdir()
-    torch.save({**{k: v for k, v in ours.items() if k.startswith("encoder.")}, "height": 64, "width": 64,
+    classifier = {"encoder.fc.weight": torch.zeros(1000, 512), "encoder.fc.bias": torch.zeros(1000)}  # torchvision's
+    torch.save({**{k: v for k, v in ours.items() if k.startswith("encoder.")}, **classifier, "height": 64, "width": 64,
                 "use_stereo": False}, folder / "encoder.pth")
     torch.save({inverse[k]: v for k, v in ours.items() if k.startswith("decoder.")}, folder / "depth.pth")
     tuned = Trainer(tiny_config(tmp_path, video, init=str(folder)))

@@ -37,6 +37,8 @@ SHOWN_NAMES = 3
 MONODEPTH2_FILES = ("encoder.pth", "depth.pth")
 #: non-tensor entries Monodepth2 stores beside its encoder weights
 MONODEPTH2_EXTRA = ("height", "width", "use_stereo")
+#: torchvision's ImageNet classifier, which a depth encoder keeps in its state dict and never runs
+CLASSIFIER = "encoder.fc."
 
 
 def _listing(names: list[str]) -> str:
@@ -76,6 +78,7 @@ def _depth_state(state: dict, origin: str) -> dict[str, torch.Tensor]:
         return tensors
     if any(re.match(r"decoder\.\d+\.", k) for k in tensors):
         tensors = monodepth2_names(tensors)
+    tensors = {k: v for k, v in tensors.items() if not k.startswith(CLASSIFIER)}
     if not any(k.startswith(("encoder.", "decoder.")) for k in tensors):
         raise CheckpointError(f"{origin}: no depth-network weights found (names such as depth.encoder.*, "
                               f"encoder.* or decoder.*; first names: {_listing(sorted(tensors))})")
