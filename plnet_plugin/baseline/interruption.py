@@ -94,7 +94,7 @@ def stop_error(step: int, signum: int, failure: Exception | None) -> Exception:
     else :class:`DataError` naming the failure (None: it happened on another rank)."""
     if signum:
         return TrainingInterrupted(signum, f"interrupted at step {step}; checkpoint saved; continue with --resume", step)
-    from plnet_plugin.cli import error_line
+    from plnet_plugin.errors import error_line
 
     reason = error_line(failure) if failure is not None else "another process could not load its batch"
     error = DataError(f"could not load the batch of step {step + 1}: {reason}; checkpoint saved at step {step}; "

@@ -24,7 +24,7 @@ DEFAULT_SCENES = {"train": 8, "test": 2}
 
 
 def _odd(text: str) -> int:
-    from plnet_plugin.cli import int_at_least
+    from plnet_plugin.arguments import int_at_least
 
     value = int_at_least(1)(text)
     if value % 2 == 0:
@@ -33,7 +33,7 @@ def _odd(text: str) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from plnet_plugin.cli import float_at_least, int_at_least, output_dir, output_file
+    from plnet_plugin.arguments import float_at_least, int_at_least, output_dir, output_file
 
     positive = int_at_least(1)
     parser.add_argument("--out", type=output_dir, required=True, help="dataset root; scenes go to OUT/SPLIT/scene_XXXX")

@@ -76,7 +76,7 @@ def export_depth_model(model: nn.Module, path: str | Path, fmt: str = "onnx", ba
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from plnet_plugin.cli import device, existing_file, output_file
+    from plnet_plugin.arguments import device, existing_file, output_file
 
     parser.add_argument("--checkpoint", type=existing_file, required=True, help="checkpoint written by plnet train")
     parser.add_argument("--format", required=True, choices=["onnx", "torchscript"],

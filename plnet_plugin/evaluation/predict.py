@@ -184,7 +184,7 @@ def readable_inputs(paths: list[Path], skip_bad: bool) -> list[Path]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from plnet_plugin.cli import device, existing, existing_file, output_dir, positive_float
+    from plnet_plugin.arguments import device, existing, existing_file, output_dir, positive_float
 
     parser.add_argument("input", type=existing(), help="an image file or a folder of images")
     parser.add_argument("--checkpoint", type=existing_file, required=True, help="checkpoint written by plnet train")

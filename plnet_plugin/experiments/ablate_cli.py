@@ -22,7 +22,7 @@ from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, format_table
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from plnet_plugin.cli import device, int_at_least, output_dir, positive_float
+    from plnet_plugin.arguments import device, int_at_least, output_dir, positive_float
 
     defaults = AblationBudget()
     parser.add_argument("--out", type=output_dir, default=Path("benchmarks/results"), help="where the results go")

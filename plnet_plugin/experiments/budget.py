@@ -202,14 +202,14 @@ def _metres_or_none(text: str) -> float | None:
     """``--planar-init-depth``: a depth > 0 in metres, or ``none``."""
     if text.strip().lower() == "none":
         return None
-    from plnet_plugin.cli import positive_float
+    from plnet_plugin.arguments import positive_float
 
     return positive_float(text)
 
 
 def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudget | DemoBudget) -> None:
     """The flags of a training budget shared by ``plnet ablate`` and ``plnet demo``."""
-    from plnet_plugin.cli import int_at_least, positive_float
+    from plnet_plugin.arguments import int_at_least, positive_float
 
     positive = int_at_least(1)
     parser.add_argument("--steps", type=positive, default=defaults.steps, help="optimiser steps per run")

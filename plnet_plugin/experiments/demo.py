@@ -90,7 +90,7 @@ def _train_run_process(config) -> None:
     import torch
 
     from plnet_plugin.baseline.interruption import TrainingInterrupted
-    from plnet_plugin.cli import error_line
+    from plnet_plugin.errors import error_line
 
     torch.set_num_threads(1)
     try:

@@ -21,7 +21,7 @@ from plnet_plugin.experiments.budget import DemoBudget, add_budget_arguments, bu
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from plnet_plugin.cli import device, int_at_least, output_dir
+    from plnet_plugin.arguments import device, int_at_least, output_dir
 
     defaults = DemoBudget()
     parser.add_argument("--out", type=output_dir, default=Path("plnet_demo"),

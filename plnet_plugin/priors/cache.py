@@ -266,7 +266,7 @@ def _init_worker() -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``plnet priors``."""
-    from plnet_plugin.cli import existing_dir, int_at_least, output_dir
+    from plnet_plugin.arguments import existing_dir, int_at_least, output_dir
 
     parser.add_argument("src_dir", metavar="SRC_DIR", type=existing_dir, help="folder searched recursively for png/jpg images")
     parser.add_argument("--out", type=output_dir, default=None, metavar="DIR",
