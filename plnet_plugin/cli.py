@@ -30,11 +30,11 @@ from plnet_plugin.errors import USER_ERRORS, debug, error_line
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("plnet_plugin.experiments.demo_cli", "generate data, train baseline and PLNet briefly, compare them"),
     "synth": ("plnet_plugin.data.synth_cli", "render the embedded synthetic indoor video dataset"),
-    "priors": ("plnet_plugin.priors.cache", "cache superpixel and line label maps for a folder of images"),
+    "priors": ("plnet_plugin.priors.priors_cli", "cache superpixel and line label maps for a folder of images"),
     "train": ("plnet_plugin.baseline.cli", "train the bundled baseline or PLNet"),
-    "eval": ("plnet_plugin.evaluation.evaluate", "evaluate a checkpoint: depth, flatness, straightness"),
-    "predict": ("plnet_plugin.evaluation.predict", "predict depth and point clouds for images"),
-    "export": ("plnet_plugin.evaluation.export", "export the depth network to ONNX or TorchScript"),
+    "eval": ("plnet_plugin.evaluation.eval_cli", "evaluate a checkpoint: depth, flatness, straightness"),
+    "predict": ("plnet_plugin.evaluation.predict_cli", "predict depth and point clouds for images"),
+    "export": ("plnet_plugin.evaluation.export_cli", "export the depth network to ONNX or TorchScript"),
     "ablate": ("plnet_plugin.experiments.ablate_cli", "run the Table 3 ablation on the synthetic benchmark"),
 }
 

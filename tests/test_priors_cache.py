@@ -11,9 +11,9 @@ import pytest
 from plnet_plugin.experiments.room_images import room_image
 
 from plnet_plugin.cli import main as plnet
+from plnet_plugin.data.images import ImageReadError
 from plnet_plugin.priors import cache
 from plnet_plugin.priors.cache import (
-    ImageReadError,
     compute_priors,
     find_images,
     load_or_compute_priors,
@@ -157,7 +157,7 @@ def test_find_images_takes_rgb_folders_and_skips_priors(tmp_path):
 
 def test_cli_writes_the_cache_and_resumes(tmp_path, caplog):
     images = _dataset(tmp_path)
-    caplog.set_level(logging.INFO, logger="plnet_plugin.priors.cache")
+    caplog.set_level(logging.INFO, logger="plnet_plugin.priors.priors_cli")
     assert plnet(["priors", str(tmp_path), "--workers", "1"]) == 0
     assert "4 written, 0 already cached" in caplog.text
     for image in images:
@@ -184,7 +184,7 @@ def test_cli_process_pool_bad_image_and_out_folder(tmp_path, caplog, capsys):
     images = _dataset(src)
     corrupt = src / "s2" / "rgb" / "000001.png"
     corrupt.write_bytes(b"this is not a png")
-    caplog.set_level(logging.INFO, logger="plnet_plugin.priors.cache")
+    caplog.set_level(logging.INFO, logger="plnet_plugin.priors.priors_cli")
     assert plnet(["priors", str(src), "--out", str(out), "--workers", "2"]) == 2
     error = capsys.readouterr().err
     assert error.startswith("plnet priors: error: ") and "000001.png" in error and "--skip-bad" in error

@@ -1,23 +1,20 @@
-"""``plnet export``: the depth network (encoder, decoder, depth head) as ONNX or TorchScript.
+"""The depth network (encoder, decoder, depth head) as ONNX or TorchScript.
 
 The exported graph is ``(image, K) -> depth``: image float32 (B, 3, H, W) in [0, 1] at the
 network's training resolution, K float32 (B, 3, 3) in pixels at that resolution, depth float32
 (B, 1, H, W) at scale 0. The rays a planar head needs are computed inside the graph from K, so
-the same file serves any camera.
-
-    plnet export --checkpoint run/checkpoints/last.pt --format onnx --out depth.onnx
+the same file serves any camera. The command is :mod:`plnet_plugin.evaluation.export_cli`.
 """
 
 from __future__ import annotations
 
-import argparse
 import warnings
 from pathlib import Path
 
 import torch
 from torch import nn
 
-__all__ = ["DepthExport", "add_arguments", "export_depth_model", "main"]
+__all__ = ["DepthExport", "export_depth_model"]
 
 
 class DepthExport(nn.Module):
@@ -73,23 +70,3 @@ def export_depth_model(model: nn.Module, path: str | Path, fmt: str = "onnx", ba
                 opset_version=17, dynamo=False,
             )
     return path
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from plnet_plugin.arguments import device, existing_file, output_file
-
-    parser.add_argument("--checkpoint", type=existing_file, required=True, help="checkpoint written by plnet train")
-    parser.add_argument("--format", required=True, choices=["onnx", "torchscript"],
-                        help="onnx (opset 17, dynamic batch; needs the 'export' extra) or torchscript (traced)")
-    parser.add_argument("--out", type=output_file, required=True, help="output file (.onnx or .pt)")
-    parser.add_argument("--device", type=device, default="cpu", help="where the network is traced")
-
-
-def main(args: argparse.Namespace) -> int:
-    from plnet_plugin.baseline.checkpoint import load_depth_model
-    from plnet_plugin.baseline.runtime import resolve_device
-
-    model, _ = load_depth_model(args.checkpoint, map_location=resolve_device(args.device))
-    path = export_depth_model(model, args.out, args.format)
-    print(f"wrote {path} ({args.format}): (image (B,3,{model.height},{model.width}), K (B,3,3)) -> depth (B,1,H,W)")
-    return 0

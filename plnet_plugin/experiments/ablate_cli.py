@@ -17,7 +17,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from plnet_plugin.experiments.budget import AblationBudget, add_budget_arguments, budget_arguments
+from plnet_plugin.experiments.budget import AblationBudget
+from plnet_plugin.experiments.budget_cli import add_budget_arguments, budget_arguments
 from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, format_table
 
 

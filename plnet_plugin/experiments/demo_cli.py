@@ -17,7 +17,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from plnet_plugin.experiments.budget import DemoBudget, add_budget_arguments, budget_arguments
+from plnet_plugin.experiments.budget import DemoBudget
+from plnet_plugin.experiments.budget_cli import add_budget_arguments, budget_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

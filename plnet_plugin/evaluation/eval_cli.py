@@ -16,14 +16,14 @@ from pathlib import Path
 
 import torch
 
-from plnet_plugin.evaluation.protocol import PROTOCOLS
+from plnet_plugin.arguments import device, existing, existing_file, int_at_least, output_dir
 from plnet_plugin.data.registry import EVAL_READERS, eval_reader
+from plnet_plugin.errors import error_line
+from plnet_plugin.evaluation.protocol import PROTOCOLS
 from plnet_plugin.metrics import DEPTH_METRIC_NAMES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from plnet_plugin.arguments import device, existing, existing_file, int_at_least, output_dir
-
     parser.add_argument("--checkpoint", type=existing_file, required=True,
                         help="checkpoint written by plnet train (RUN/checkpoints/last.pt)")
     parser.add_argument("--data", type=existing(), required=True,
@@ -84,7 +84,6 @@ def _main_pose(args: argparse.Namespace) -> int:
 def main(args: argparse.Namespace) -> int:
     from plnet_plugin.baseline.checkpoint import load_depth_model
     from plnet_plugin.baseline.runtime import resolve_device
-    from plnet_plugin.errors import error_line
     from plnet_plugin.data.images import ImageReadError
     from plnet_plugin.evaluation.loop import evaluate_model
     from plnet_plugin.evaluation.test_sets import build_test_dataset
