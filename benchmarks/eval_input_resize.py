@@ -23,8 +23,8 @@ import torch
 import torch.nn.functional as F
 
 from plnet_plugin.baseline.checkpoint import load_depth_model
-from plnet_plugin.data.images import resize_lanczos
 from plnet_plugin.evaluation import PROTOCOLS, build_test_dataset, evaluate_model
+from plnet_plugin.images import resize_lanczos
 
 RESULTS = Path(__file__).resolve().parent / "results" / "eval_input_resize.json"
 KEYS = ("abs_rel", "rmse", "a1")

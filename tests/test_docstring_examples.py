@@ -27,7 +27,7 @@ MODULES = [
     "plnet_plugin.baseline.sampler",
     "plnet_plugin.adapters.monodepth2.decoder",
     "plnet_plugin.evaluation.figures",
-    "plnet_plugin.data.images",
+    "plnet_plugin.images",
     "plnet_plugin.data.options",
     "plnet_plugin.data.registry",
     "plnet_plugin.objective",

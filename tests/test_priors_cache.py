@@ -11,7 +11,7 @@ import pytest
 from plnet_plugin.experiments.room_images import room_image
 
 from plnet_plugin.cli import main as plnet
-from plnet_plugin.data.images import ImageReadError
+from plnet_plugin.images import ImageReadError
 from plnet_plugin.priors import cache
 from plnet_plugin.priors.cache import (
     compute_priors,

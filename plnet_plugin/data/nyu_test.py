@@ -36,8 +36,8 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from plnet_plugin.data.images import read_png16, read_rgb, uint8_to_image
 from plnet_plugin.data.nyu_train import NYU_BORDER, NYU_INTRINSICS, NYU_SIZE
+from plnet_plugin.images import read_png16, read_rgb, uint8_to_image
 
 __all__ = ["EIGEN_CROP", "NYU_TEST_PROTOCOLS", "NYUDepthV2Mat", "NYUDepthV2Test", "NYUTestProtocol", "read_test_indices"]
 

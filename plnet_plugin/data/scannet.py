@@ -30,8 +30,8 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from plnet_plugin.data.images import read_png16, read_rgb, uint8_to_image
 from plnet_plugin.geometry import scale_intrinsics
+from plnet_plugin.images import read_png16, read_rgb, uint8_to_image
 
 __all__ = ["SCANNET_DEPTH_RANGE", "SCANNET_INTRINSICS", "SCANNET_SIZE", "ScanNetDepthTest", "ScanNetPoseTest"]
 

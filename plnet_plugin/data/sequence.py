@@ -49,9 +49,9 @@ import torch
 from torch.utils.data import Dataset, default_collate
 
 from plnet_plugin.data.augment import AugmentConfig, SampleAugmentation, augmentation_generator
-from plnet_plugin.data.images import read_png16, read_rgb, uint8_to_image
 from plnet_plugin.data.options import ClipOptions, frame_offsets
 from plnet_plugin.geometry import scale_intrinsics
+from plnet_plugin.images import read_png16, read_rgb, uint8_to_image
 
 __all__ = [
     "ClipOptions",

@@ -84,7 +84,7 @@ def _main_pose(args: argparse.Namespace) -> int:
 def main(args: argparse.Namespace) -> int:
     from plnet_plugin.baseline.checkpoint import load_depth_model
     from plnet_plugin.baseline.runtime import resolve_device
-    from plnet_plugin.data.images import ImageReadError
+    from plnet_plugin.images import ImageReadError
     from plnet_plugin.evaluation.loop import evaluate_model
     from plnet_plugin.evaluation.test_sets import build_test_dataset
     from plnet_plugin.evaluation.writing import write_evaluation

@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from plnet_plugin.data.images import resize_lanczos
 from plnet_plugin.geometry import scale_intrinsics
+from plnet_plugin.images import resize_lanczos
 from plnet_plugin.metrics import resize_depth
 
 #: how :func:`predict_depth` resizes the input to the network's resolution
@@ -21,7 +21,7 @@ def predict_depth(
 
     The image is resized to the network's resolution with K scaled alike: ``resize="bilinear"``
     (antialiased, on the tensor) or ``"lanczos"`` (PIL's LANCZOS on the 8-bit image,
-    :func:`~plnet_plugin.data.images.resize_lanczos`, as the official NYU and ScanNet evaluations).
+    :func:`~plnet_plugin.images.resize_lanczos`, as the official NYU and ScanNet evaluations).
 
     Args:
         model: ``model(image, K) -> {0: {"depth", ...}}`` with attributes ``height``, ``width``

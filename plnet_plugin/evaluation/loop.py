@@ -31,16 +31,16 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import DataLoader, Dataset, Subset
 
-from plnet_plugin.data.images import ImageReadError, image_to_uint8
 from plnet_plugin.evaluation.inference import predict_depth
 from plnet_plugin.evaluation.labels import exact_line_support, pseudo_labels
 from plnet_plugin.evaluation.protocol import STRUCTURE_KINDS, EvalProtocol, resolve_protocol
 from plnet_plugin.geometry import pixel_rays, scale_intrinsics
+from plnet_plugin.images import ImageReadError, image_to_uint8
 from plnet_plugin.metrics import DepthMetricAccumulator, StructureMetricAccumulator, structure_statistics
 
 
 class SkipUnreadable(Dataset):
-    """``dataset`` whose samples that raise :class:`~plnet_plugin.data.images.ImageReadError` come
+    """``dataset`` whose samples that raise :class:`~plnet_plugin.images.ImageReadError` come
     back as ``{"unreadable": message, "index": i}`` instead (``--skip-bad``)."""
 
     def __init__(self, dataset):
@@ -95,7 +95,7 @@ def evaluate_model(
             cache of ``plnet priors`` beside the images is read without it.
         examples: keep arrays of the first N images for figures (``results["examples"]``).
         skip_bad: skip samples whose files cannot be read (listed in ``results["skipped"]``, with a
-            warning) instead of raising :class:`~plnet_plugin.data.images.ImageReadError`.
+            warning) instead of raising :class:`~plnet_plugin.images.ImageReadError`.
 
     Returns:
         ``{"protocol", "min_depth", "max_depth", "median_scaling", "max_gt_deviation",

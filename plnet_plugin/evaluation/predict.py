@@ -16,8 +16,8 @@ import cv2
 import numpy as np
 import torch
 
-from plnet_plugin.data.images import IMAGE_SUFFIXES, ImageReadError, read_rgb
 from plnet_plugin.geometry import scale_intrinsics
+from plnet_plugin.images import IMAGE_SUFFIXES, ImageReadError, read_rgb
 
 __all__ = ["colour_depth", "find_inputs", "intrinsics_argument", "intrinsics_at", "read_ply_header", "readable_inputs",
            "write_depth_png", "write_ply"]
@@ -156,7 +156,7 @@ def find_inputs(path: str | Path) -> list[Path]:
 
 def readable_inputs(paths: list[Path], skip_bad: bool) -> list[Path]:
     """The input images that decode, checked before anything is written; a bad one is skipped with
-    a warning (``skip_bad``) or raises :class:`~plnet_plugin.data.images.ImageReadError` naming it."""
+    a warning (``skip_bad``) or raises :class:`~plnet_plugin.images.ImageReadError` naming it."""
     good = []
     for path in paths:
         try:

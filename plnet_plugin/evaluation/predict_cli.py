@@ -29,7 +29,6 @@ import numpy as np
 import torch
 
 from plnet_plugin.arguments import device, existing, existing_file, output_dir, positive_float
-from plnet_plugin.data.images import read_rgb, uint8_to_image
 from plnet_plugin.evaluation.predict import (
     colour_depth,
     find_inputs,
@@ -40,6 +39,7 @@ from plnet_plugin.evaluation.predict import (
     write_ply,
 )
 from plnet_plugin.geometry import pixel_rays
+from plnet_plugin.images import read_rgb, uint8_to_image
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

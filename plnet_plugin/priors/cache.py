@@ -35,7 +35,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from plnet_plugin.data.images import IMAGE_SUFFIXES, read_rgb
+from plnet_plugin.images import IMAGE_SUFFIXES, read_rgb
 
 from .layout import PRIORS_DIR, RGB_DIR, prior_cache_paths
 from .lines import extract_lines
@@ -167,7 +167,7 @@ def cache_or_compute(
         seg_path, line_path: the cache files (:func:`~plnet_plugin.priors.layout.prior_cache_paths`,
             :func:`~plnet_plugin.priors.layout.find_cache_paths`).
         image: (H, W, 3) uint8 RGB pixels, or the path of the image file, read only when the maps
-            are computed (:class:`~plnet_plugin.data.images.ImageReadError` when unreadable);
+            are computed (:class:`~plnet_plugin.images.ImageReadError` when unreadable);
             None: only read the cache, and return None when it holds no valid maps.
         shape: (H, W) the cached maps must have; maps of another shape are stale and recomputed
             (None: any shape).

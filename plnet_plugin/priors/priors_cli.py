@@ -19,7 +19,7 @@ from pathlib import Path
 import cv2
 
 from plnet_plugin.arguments import existing_dir, int_at_least, output_dir
-from plnet_plugin.data.images import IMAGE_SUFFIXES, ImageReadError
+from plnet_plugin.images import IMAGE_SUFFIXES, ImageReadError
 from plnet_plugin.priors.cache import cache_or_compute, find_images
 from plnet_plugin.priors.layout import prior_cache_paths, write_manifest
 

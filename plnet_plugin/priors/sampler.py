@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import torch
 
-from plnet_plugin.data.images import image_to_uint8
+from plnet_plugin.images import image_to_uint8
 from plnet_plugin.priors.cache import PriorConfig, cache_or_compute, compute_priors
 from plnet_plugin.priors.layout import MirroredCache, find_cache_paths
 from plnet_plugin.priors.superpixels import as_rgb_uint8

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 import torch
 
-from plnet_plugin.data.images import image_to_uint8
+from plnet_plugin.images import image_to_uint8
 
 #: Image area (pixels) at which ``min_area`` is given: the paper's 384x288 training resolution.
 REFERENCE_AREA = 384 * 288
