@@ -13,10 +13,9 @@ from torch.utils.data import DataLoader, Dataset
 
 from plnet_plugin.adapters.monodepth2.decoder import PlanarDisparityDecoder
 from plnet_plugin.adapters.monodepth2.inputs import LABEL_KEYS, Monodepth2Inputs, build_datasets, dataset_frame_step
+from plnet_plugin.baseline.config import METHODS
 from plnet_plugin.geometry import pixel_rays
 from plnet_plugin.objective import PLNetPriors, PriorWeights
-
-METHODS = ("plnet", "baseline")
 
 
 @dataclass

@@ -12,7 +12,9 @@ from torch import nn
 from plnet_plugin.head import IntrinsicsBoundNet, wrap_depth_net
 from plnet_plugin.objective import PLNetPriors, PriorWeights
 
-METHODS = ("priors", "plnet")
+#: ``with_priors(method=)``: "priors" adds L_pc and L_lc on the system's own depth network, "plnet"
+#: also puts a PlanarHead on it and adds L_cos
+PRIOR_METHODS = ("priors", "plnet")
 
 #: sc_depth_pl's DepthDecoder: the last (finest, scale 0) block, whose output feeds ``dispconvs[0]``
 FEATURE_MODULE, FEATURE_CHANNELS = "decoder.upconvs1.4", 16
@@ -126,8 +128,8 @@ def with_priors(
     """
     if not isinstance(cls, type):
         raise ValueError(f"cls must be a LightningModule class, got {type(cls).__name__}")
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if method not in PRIOR_METHODS:
+        raise ValueError(f"method must be one of {PRIOR_METHODS}, got {method!r}")
     if not isinstance(weights, PriorWeights):
         raise ValueError(f"weights must be a PriorWeights, got {type(weights).__name__}")
     if int(warmup) < 0:

@@ -104,10 +104,10 @@ def _train_run_process(config) -> None:
         sys.exit(2)
 
 
-#: the two methods, shown in this order: (column title, TrainConfig method preset, overrides). The
+#: the two runs, shown in this order: (column title, TrainConfig method preset, overrides). The
 #: baseline is Table 3's row (b): Monodepth2's sigmoid disparity head and L_ds with PLNet's summed
 #: photometric loss, so the two columns differ only in the head and the priors
-METHODS = (("baseline", "baseline", {"photometric": "sum"}), ("PLNet", "plnet", {}))
+DEMO_RUNS = (("baseline", "baseline", {"photometric": "sum"}), ("PLNet", "plnet", {}))
 #: the column of the untrained reference (:class:`~plnet_plugin.experiments.runs.ConstantDepth`)
 REFERENCE = "constant depth"
 
@@ -128,7 +128,7 @@ STRUCTURE_ROWS = (
 def table_lines(results: dict[str, dict]) -> list[tuple[str, str, list[float], bool]]:
     """(section, metric, values per column, lower is better) for every row of the demo table; the
     columns are the methods, then the constant-depth reference when ``results`` has it."""
-    columns = [name for name, _, _ in METHODS] + ([REFERENCE] if REFERENCE in results else [])
+    columns = [name for name, _, _ in DEMO_RUNS] + ([REFERENCE] if REFERENCE in results else [])
     lines = [(section, label, [results[name][a][b] for name in columns], lower)
              for section, label, (a, b), lower in TABLE_ROWS]
     for source in ("pseudo", "exact"):
@@ -141,7 +141,7 @@ def table_lines(results: dict[str, dict]) -> list[tuple[str, str, list[float], b
 def format_table(results: dict[str, dict]) -> str:
     """The side-by-side Markdown table (baseline | PLNet | change [| constant depth])."""
     reference = REFERENCE in results
-    head = "| metric | | " + " | ".join(name for name, _, _ in METHODS) + " | PLNet vs baseline |"
+    head = "| metric | | " + " | ".join(name for name, _, _ in DEMO_RUNS) + " | PLNet vs baseline |"
     out = [head + (f" {REFERENCE} (untrained) |" if reference else ""), "|---" * (5 + reference) + "|"]
     for section, label, values, lower in table_lines(results):
         base, plnet = values[:2]
@@ -169,11 +169,11 @@ def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int
     K = test_dataset(data, budget)[0]["K"]
     configs = {method: train_config(overrides, budget.seed, budget, data, out / "runs" / method, progress,
                                     method=method, prior_warmup=budget.prior_warmup)
-               for _, method, overrides in METHODS}
+               for _, method, overrides in DEMO_RUNS}
     start = time.perf_counter()
     weights = train_runs(list(configs.values()), budget.workers)
     seconds["train"] = time.perf_counter() - start
-    for name, method, _ in METHODS:
+    for name, method, _ in DEMO_RUNS:
         start = time.perf_counter()
         evaluation = evaluate_checkpoint(weights[list(configs).index(method)], data, budget, progress, examples=examples,
                                          prior_cache=out / "pseudo_labels")
