@@ -11,7 +11,7 @@ from plnet_plugin import cli
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.experiments import ablation, runs
 from plnet_plugin.experiments.budget import AblationBudget, DemoBudget
-from plnet_plugin.experiments.rows import METRICS, ROWS, format_table, relative_change
+from plnet_plugin.experiments.rows import METRICS, ROWS, ablation_table, relative_change
 
 #: Table 3: row -> (head, smoothness, L_pc on, L_lc on)
 TABLE3 = {
@@ -151,7 +151,7 @@ def test_planar_bounds_reach_the_planar_rows_and_runs_stored_without_them_stay_w
 def test_table_means_spread_and_relative_change():
     rows = [_row("b", 0, "exact", 0.2), _row("b", 1, "exact", 0.4), _row("l", 0, "exact", 0.15),
             _row("l", 0, "pseudo", 9.0)]
-    table = format_table(rows, "exact").splitlines()
+    table = ablation_table(rows, "exact").splitlines()
     assert len(table) == 4  # header, rule, (b), (l)
     assert "| (b) | L_pe + L_ds | 2 | 0.3000 ± 0.1000 |" in table[2]
     assert "| (l) | L_pe + L_cos + L_pc + L_lc | 1 | 0.1500 |" in table[3]

@@ -21,14 +21,14 @@ def _results(abs_rel_base, abs_rel_plnet):
 
 
 def test_table_marks_the_direction_of_each_change():
-    table = demo.format_table(_results(0.20, 0.15))
+    table = demo.demo_table(_results(0.20, 0.15))
     assert "| depth | AbsRel | 0.2000 | 0.1500 | -25.0% (better) |" in table
     assert "| depth | δ<1.25 | 0.5000 | 0.5000 | +0.0% |" in table
-    assert "(worse)" in demo.format_table(_results(0.20, 0.30))
+    assert "(worse)" in demo.demo_table(_results(0.20, 0.30))
     assert len(table.splitlines()) == 2 + 3 + 8  # header, rule, depth rows, 2 sources x 4 structure rows
     with_reference = _results(0.20, 0.15)
     with_reference[demo.REFERENCE] = _results(0.25, 0.25)["baseline"]
-    table = demo.format_table(with_reference)
+    table = demo.demo_table(with_reference)
     assert "| depth | AbsRel | 0.2000 | 0.1500 | -25.0% (better) | 0.2500 |" in table
 
 

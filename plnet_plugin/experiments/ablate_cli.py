@@ -19,7 +19,7 @@ from pathlib import Path
 
 from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.budget_cli import add_budget_arguments, budget_arguments
-from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, format_table
+from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -63,6 +63,6 @@ def main(args: argparse.Namespace) -> int:
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
                           getattr(args, "command_line", ""), args.note, args.name)
     for protocol in PROTOCOLS:
-        print(f"\n{protocol} instances\n{format_table(report['rows'], protocol)}")
+        print(f"\n{protocol} instances\n{ablation_table(report['rows'], protocol)}")
     print(f"\nwrote {args.out / (args.name + '.json')} ({report['seconds']['total']:.0f} s)")
     return 0

@@ -25,13 +25,13 @@ from pathlib import Path
 import torch
 
 from plnet_plugin.experiments.budget import AblationBudget
-from plnet_plugin.experiments.figures import attach_rays, point_cloud_figure
+from plnet_plugin.experiments.comparison_figures import attach_rays, point_cloud_figure
 from plnet_plugin.experiments.rows import (
     PROTOCOLS,
     REFERENCE_ROW,
     ROW_LABELS,
     ROWS,
-    format_table,
+    ablation_table,
     relative_change,
     result_rows,
 )
@@ -100,7 +100,7 @@ def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str,
     markdown = [f"# Table 3 ablation on the synthetic benchmark\n\n{note}\n\nCommand: `{command}`\n",
                 "Budget: " + ", ".join(f"{k}={v}" for k, v in report["budget"].items()) + "\n"]
     for protocol in PROTOCOLS:
-        markdown.append(f"## {protocol} instances\n\n{format_table(results, protocol)}\n")
+        markdown.append(f"## {protocol} instances\n\n{ablation_table(results, protocol)}\n")
         change = report["relative_change_l_vs_b"][protocol]
         markdown.append("(l) vs (b): " + ", ".join(f"{k} {v:+.1%}" for k, v in change.items()) + "\n")
     (out / f"{name}.md").write_text("\n".join(markdown))

@@ -11,7 +11,7 @@
    constant depth map, the untrained reference: perfectly flat, so a method's structure numbers
    count only once its AbsRel beats that column;
 4. write ``OUT/demo.json``, ``OUT/demo.md`` (the side-by-side table) and the figures of
-   :func:`~plnet_plugin.experiments.figures.demo_figures` in ``OUT/figures``.
+   :func:`~plnet_plugin.experiments.comparison_figures.demo_figures` in ``OUT/figures``.
 
 Finished runs in ``OUT/runs`` whose stored config matches are reused, and each keeps only its
 depth network's weights, ``OUT/runs/<method>/model.pt``
@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 from plnet_plugin.experiments.budget import DemoBudget
-from plnet_plugin.experiments.figures import attach_rays, demo_figures
+from plnet_plugin.experiments.comparison_figures import attach_rays, demo_figures
 from plnet_plugin.experiments.runs import (
     evaluate_checkpoint,
     evaluate_reference,
@@ -138,7 +138,7 @@ def table_lines(results: dict[str, dict]) -> list[tuple[str, str, list[float], b
     return lines
 
 
-def format_table(results: dict[str, dict]) -> str:
+def demo_table(results: dict[str, dict]) -> str:
     """The side-by-side Markdown table (baseline | PLNet | change [| constant depth])."""
     reference = REFERENCE in results
     head = "| metric | | " + " | ".join(name for name, _, _ in DEMO_RUNS) + " | PLNet vs baseline |"
@@ -187,7 +187,7 @@ def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int
     figures = demo_figures(kept, out / "figures")
     seconds["total"] = time.perf_counter() - tic
     report = {"budget": dataclasses.asdict(budget), "results": results, "seconds": seconds,
-              "figures": [str(p) for p in figures], "table": format_table(results)}
+              "figures": [str(p) for p in figures], "table": demo_table(results)}
     (out / "demo.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
     (out / "demo.md").write_text(f"# {demo_title(budget)}\n\n{report['table']}\n\nBudget: {report['budget']}\n")
     return report

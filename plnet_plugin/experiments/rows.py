@@ -75,7 +75,7 @@ def _mean_spread(values: list[float]) -> tuple[float, float]:
     return float(array.mean()), float(array.std()) if len(array) > 1 else float("nan")
 
 
-def format_table(rows: list[dict], protocol: str) -> str:
+def ablation_table(rows: list[dict], protocol: str) -> str:
     """Table 3's layout for one protocol: mean over seeds (± population std when >1 seed)."""
     lines = ["| ID | Methods | seeds | " + " | ".join(HEADERS) + " |", "|---" * (len(HEADERS) + 3) + "|"]
     for row in (REFERENCE_ROW, *ROWS):

@@ -1,4 +1,5 @@
-"""Figures of the experiments: predicted point clouds beside the ground truth, and the demo's strips.
+"""Figures that compare the runs of an experiment: predicted point clouds beside the ground truth,
+and the demo's strips.
 
 The point clouds need matplotlib (the ``plots`` extra); without it :func:`point_cloud_figure`
 returns None. The depth and deviation strips are drawn with OpenCV
