@@ -167,8 +167,8 @@ class DemoBudget:
         data_seed: base seed of the rendered rooms.
         device: ``cpu``, ``cuda`` or ``auto``.
         prior_warmup: steps over which PLNet's L_pc and L_lc ramp up from 0.
-        workers: trainings run side by side, one single-threaded process each (1: one after the
-            other).
+        parallel_runs: trainings run side by side, one single-threaded process each (1: one after
+            the other in this process).
     """
 
     steps: int = 800
@@ -188,11 +188,11 @@ class DemoBudget:
     data_seed: int = 0
     device: str = "auto"
     prior_warmup: int = 400
-    workers: int = 2
+    parallel_runs: int = 2
     planar_bounds: bool = True
     planar_init_depth: float | None = 3.0
 
     def __post_init__(self) -> None:
         check_budget(self)
-        if self.workers < 1:
-            raise ValueError(f"workers must be >= 1, got {self.workers!r}")
+        if self.parallel_runs < 1:
+            raise ValueError(f"parallel_runs must be >= 1, got {self.parallel_runs!r}")

@@ -38,8 +38,8 @@ from plnet_plugin.experiments.runs import (
 )
 
 
-def train_runs(configs: list, workers: int) -> list[Path]:
-    """:func:`~plnet_plugin.experiments.runs.train_run` of every config, ``workers`` at a time in
+def train_runs(configs: list, parallel_runs: int) -> list[Path]:
+    """:func:`~plnet_plugin.experiments.runs.train_run` of every config, ``parallel_runs`` at a time in
     single-threaded processes (1: one after the other in this process); returns the weights files
     in order.
 
@@ -48,7 +48,7 @@ def train_runs(configs: list, workers: int) -> list[Path]:
     stopped this raises :class:`~plnet_plugin.baseline.interruption.TrainingInterrupted`. A run
     that fails says why in one line and this raises ``ValueError`` after the others finished.
     """
-    if workers <= 1 or len(configs) <= 1:
+    if parallel_runs <= 1 or len(configs) <= 1:
         return [train_run(config) for config in configs]
     import multiprocessing
     import os
@@ -57,9 +57,9 @@ def train_runs(configs: list, workers: int) -> list[Path]:
 
     context = multiprocessing.get_context("spawn")
     with StopSignals() as signals:
-        for first in range(0, len(configs), workers):
+        for first in range(0, len(configs), parallel_runs):
             processes = [context.Process(target=_train_run_process, args=(config,))
-                         for config in configs[first : first + workers]]
+                         for config in configs[first : first + parallel_runs]]
             for process in processes:
                 process.start()
             passed_on = False
@@ -171,7 +171,7 @@ def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int
                                     method=method, prior_warmup=budget.prior_warmup)
                for _, method, overrides in DEMO_RUNS}
     start = time.perf_counter()
-    weights = train_runs(list(configs.values()), budget.workers)
+    weights = train_runs(list(configs.values()), budget.parallel_runs)
     seconds["train"] = time.perf_counter() - start
     for name, method, _ in DEMO_RUNS:
         start = time.perf_counter()

@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", type=device, default=defaults.device, help="cpu, cuda, cuda:N or auto")
     parser.add_argument("--prior-warmup", type=int_at_least(0), default=defaults.prior_warmup,
                         help="steps over which PLNet's L_pc and L_lc ramp up from 0")
-    parser.add_argument("--workers", type=int_at_least(1), default=defaults.workers,
+    parser.add_argument("--parallel-runs", type=int_at_least(1), default=defaults.parallel_runs,
                         help="trainings run side by side, one single-threaded process each")
 
 
@@ -55,7 +55,7 @@ def main(args: argparse.Namespace) -> int:
     from plnet_plugin.experiments.demo import demo_title, run_demo
 
     budget = DemoBudget(**budget_arguments(args), seed=args.seed, device=args.device,
-                        prior_warmup=args.prior_warmup, workers=args.workers)
+                        prior_warmup=args.prior_warmup, parallel_runs=args.parallel_runs)
     report = run_demo(budget, args.out, args.progress)
     print(f"\n{demo_title(budget)}\n\n{report['table']}\n")
     print(f"wrote {_size(args.out) / 1e6:.0f} MB to {args.out} in {report['seconds']['total']:.0f} s:")
