@@ -159,7 +159,9 @@ def test_datamodule_serves_sc_depth_batches_with_labels_that_follow_the_flip(dat
     assert torch.equal(extras["line_labels"], torch.from_numpy(line).long().flip(-1))
     tgt, depth, extras = dm.val_dataset[0]
     assert depth.shape == (H, W) and extras["K"].shape == (3, 3)
-    assert len(module(data, labels=False).train_dataloader().dataset[0]) == 3   # sc_depth_pl's own tuple
+    plain = module(data, extras=False)          # sc_depth_pl's own tuples, in training and validation
+    assert len(plain.train_dataloader().dataset[0]) == 3 and len(plain.val_dataset[0]) == 2
+    assert "plane_labels" not in plain.train_dataset.dataset[0]
 
 
 def test_datamodule_sets_the_augmentation_epoch_through_the_sampler(data):
@@ -250,7 +252,7 @@ def test_priors_checkpoints_keep_the_frameworks_keys_and_plain_ones_start_plnet(
     for key, value in plain.state_dict().items():
         assert torch.equal(value, system.state_dict()[key])
     run = trainer(tmp_path, max_steps=1)
-    run.fit(plain, module(data, labels=False))                     # sc_depth_pl's own class and batches
+    run.fit(plain, module(data, extras=False))                     # sc_depth_pl's own class and batches
     run.save_checkpoint(tmp_path / "plain.ckpt")
     with pytest.warns(UserWarning, match="head starts untrained"):
         planar = scd.with_priors(systems.SC_Depth, method="plnet").load_from_checkpoint(tmp_path / "plain.ckpt")

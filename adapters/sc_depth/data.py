@@ -117,10 +117,11 @@ class DataModule(pl.LightningDataModule):
         frame_step: clip spacing (None: the reader's default).
         splits: ``(train split, val split)`` of a named dataset (None: its defaults).
         val_mode: sc_depth_pl's ``--val_mode``: ``"depth"`` (needs depth ground truth) or ``"photo"``.
-        labels: add PLNet's label maps (``plane_labels``, ``line_labels``; from the cache of
-            ``plnet priors DATA`` or computed on the sample) before augmentation, so flips move
-            them with the images, and append the dict of extras to every batch. False: exactly
-            sc_depth_pl's batches, for its unmodified classes.
+        extras: append the dict of extras that :func:`~plnet_plugin.adapters.sc_depth.with_priors`
+            reads to every batch: in training PLNet's label maps (``plane_labels``,
+            ``line_labels``; from the cache of ``plnet priors DATA`` or computed on the sample,
+            before augmentation, so flips move them with the images), in depth validation K.
+            False: exactly sc_depth_pl's batches, for its unmodified classes (no label maps).
         pseudo_depth: for SC-DepthV3, ``pseudo_depth(sample) -> (1, H, W) or (H, W)`` depth of the
             target, called before augmentation; training batches are then
             ``(tgt, pseudo_depth, refs, K)``.
@@ -152,7 +153,7 @@ class DataModule(pl.LightningDataModule):
         frame_step: int | None = None,
         splits: tuple[str | None, str | None] | None = None,
         val_mode: str = "depth",
-        labels: bool = True,
+        extras: bool = True,
         pseudo_depth: Callable[[dict], torch.Tensor] | None = None,
         augment: bool | AugmentConfig = True,
         mean: float = 0.45,
@@ -177,7 +178,7 @@ class DataModule(pl.LightningDataModule):
         self.height, self.width, self.frames = int(height), int(width), int(frames)
         self.batch_size, self.num_workers = int(batch_size), int(num_workers)
         self.frame_step, self.splits, self.val_mode = frame_step, splits, val_mode
-        self.labels, self.pseudo_depth, self.augment = labels, pseudo_depth, augment
+        self.extras, self.pseudo_depth, self.augment = extras, pseudo_depth, augment
         self.mean, self.std = float(mean), float(std)
         self.num_plane_sets, self.num_line_sets, self.seed = num_plane_sets, num_line_sets, int(seed)
         self.train_dataset: SCDepthItems | None = None
@@ -185,7 +186,7 @@ class DataModule(pl.LightningDataModule):
 
     def _prepare(self) -> Callable[[dict], None] | None:
         steps = []
-        if self.labels:
+        if self.extras:
             from plnet_plugin.priors.sampler import PriorMaskSampler
 
             steps.append(PriorMaskSampler(num_plane_sets=self.num_plane_sets, num_line_sets=self.num_line_sets))
@@ -214,8 +215,8 @@ class DataModule(pl.LightningDataModule):
         else:
             train, val = self.dataset
         pseudo = self.pseudo_depth is not None
-        self.train_dataset = SCDepthItems(train, "train", self.mean, self.std, self.labels, pseudo)
-        self.val_dataset = SCDepthItems(val, self.val_mode, self.mean, self.std, self.labels)
+        self.train_dataset = SCDepthItems(train, "train", self.mean, self.std, self.extras, pseudo)
+        self.val_dataset = SCDepthItems(val, self.val_mode, self.mean, self.std, self.extras)
 
     def _loader(self, dataset: Dataset, sampler=None) -> DataLoader:
         trainer = self.trainer
