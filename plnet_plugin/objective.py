@@ -36,7 +36,7 @@ from plnet_plugin.losses.line import line_consistency
 from plnet_plugin.losses.plane import plane_consistency
 from plnet_plugin.losses.smoothness import planar_smoothness
 from plnet_plugin.sampling import sample_keysets
-from plnet_plugin.validation import batch_labels, check_intrinsics, check_tensor
+from plnet_plugin.validation import as_label_batch, check_intrinsics, check_tensor
 
 
 @dataclass(frozen=True)
@@ -383,7 +383,7 @@ class PLNetPriors(nn.Module):
         for key in ("plane_labels", "line_labels"):
             value = batch.get(key)
             if value is not None:
-                value = batch_labels(value, size, device, f"batch[{key!r}]").to(device)
+                value = as_label_batch(value, size, device, f"batch[{key!r}]").to(device)
             labels.append(value)
         return labels[0], labels[1]
 

@@ -55,7 +55,7 @@ def check_labels(labels, name: str = "labels") -> None:
         raise ValueError(f"{name} must be an integer tensor of instance ids, got dtype {labels.dtype}")
 
 
-def batch_labels(labels, batch: int, device: torch.device, name: str = "labels") -> torch.Tensor:
+def as_label_batch(labels, batch: int, device: torch.device, name: str = "labels") -> torch.Tensor:
     """Label maps as an integer (B, H, W) tensor on ``device``.
 
     Also accepts numpy arrays (what the extractors return) and, for a batch of one image, a single

@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from plnet_plugin.sampling import sample_point_sets
-from plnet_plugin.validation import batch_labels, check_finite, check_same_grid, check_tensor
+from plnet_plugin.validation import as_label_batch, check_finite, check_same_grid, check_tensor
 
 Keysets = tuple[torch.Tensor, torch.Tensor]
 
@@ -47,7 +47,7 @@ def point_set_loss(
     if keysets is None:
         if labels is None:
             raise ValueError("give labels (B, H, W) or precomputed keysets=(idx, valid)")
-        labels = batch_labels(labels, points.shape[0], points.device)
+        labels = as_label_batch(labels, points.shape[0], points.device)
         check_same_grid(points, "points", labels, "labels")
         if labels.device != points.device:
             raise ValueError(f"labels are on {labels.device}, points on {points.device}")

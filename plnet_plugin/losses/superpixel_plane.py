@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from plnet_plugin.validation import batch_labels, check_finite, check_same_grid, check_tensor
+from plnet_plugin.validation import as_label_batch, check_finite, check_same_grid, check_tensor
 
 
 def superpixel_plane_loss(
@@ -46,7 +46,7 @@ def superpixel_plane_loss(
     """
     check_tensor(depth, "depth", 4, channels=1)
     check_tensor(rays, "rays", 4, channels=3)
-    labels = batch_labels(labels, depth.shape[0], depth.device)
+    labels = as_label_batch(labels, depth.shape[0], depth.device)
     check_same_grid(depth, "depth", rays, "rays", broadcast_batch=True)
     check_same_grid(depth, "depth", labels, "labels")
     check_finite(depth, "depth")
