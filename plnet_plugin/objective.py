@@ -311,9 +311,10 @@ class PLNetPriors(nn.Module):
         """The point sets of a batch: ``{"plane": (idx, valid), "line": (idx, valid)}``.
 
         N_p tetrahedra on ``plane_labels`` and N_l triangles on ``line_labels`` (integer (B, H, W),
-        a map given as None is skipped), drawn with
-        :func:`~plnet_plugin.sampling.sample_keysets` on the labels' device, from ``generator`` or
-        the module's own.
+        a map given as None is skipped), drawn with :func:`~plnet_plugin.sampling.sample_keysets`
+        on the labels' device from ``generator`` (None: the module's own, :meth:`generator`).
+        ``plane_index`` / ``line_index`` are optional :func:`~plnet_plugin.sampling.instance_index`
+        results computed ahead.
         """
         if generator is None:
             device = next((maps.device for maps in (plane_labels, line_labels) if maps is not None), "cpu")

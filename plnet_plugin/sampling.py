@@ -207,7 +207,9 @@ def sample_keysets(
     """
     keysets = {}
     if plane_labels is not None:
+        check_labels(plane_labels, "plane_labels")
         keysets["plane"] = sample_point_sets(plane_labels, num_plane_sets, PLANE_SET_SIZE, generator, plane_index)
     if line_labels is not None:
+        check_labels(line_labels, "line_labels")
         keysets["line"] = sample_point_sets(line_labels, num_line_sets, LINE_SET_SIZE, generator, line_index)
     return keysets

@@ -66,6 +66,21 @@ def test_keysets_on_batch_stay_in_instances():
     assert lidx.shape == (2, 32, 3) and lvalid.all()
 
 
+def test_sampler_keysets_are_the_objectives_keysets():
+    """``PriorMaskSampler.keysets`` and ``PLNetPriors.keysets`` take the same arguments and draw the
+    same sets from the same generator; a map given as None is skipped by both."""
+    sampler = pp.PriorMaskSampler(num_plane_sets=16, num_line_sets=8)
+    priors = pp.PLNetPriors(num_plane_sets=16, num_line_sets=8)
+    plane = torch.from_numpy(pp.extract_superpixels(room_picture())).long()[None]
+    for maps in ((plane, plane), (plane, None), (None, plane)):
+        ours, theirs = (draw.keysets(*maps, torch.Generator().manual_seed(3)) for draw in (sampler, priors))
+        assert ours.keys() == theirs.keys() == {k for k, m in zip(("plane", "line"), maps) if m is not None}
+        assert all(torch.equal(ours[k][0], theirs[k][0]) for k in ours)
+    for draw in (sampler, priors):
+        with pytest.raises(ValueError, match="line_labels"):
+            draw.keysets(plane, plane[0])
+
+
 def test_bad_parameters_are_rejected():
     with pytest.raises(ValueError, match="prior_params"):
         pp.PriorMaskSampler(not_a_parameter=1)

@@ -13,7 +13,7 @@ from plnet_plugin.priors.cache import PriorConfig, cache_or_compute, compute_pri
 from plnet_plugin.priors.layout import MirroredCache, find_cache_paths
 from plnet_plugin.priors.superpixels import as_rgb_uint8
 from plnet_plugin.sampling import sample_keysets
-from plnet_plugin.validation import check_labels, check_tensor
+from plnet_plugin.validation import check_tensor
 
 
 def resize_labels(labels: np.ndarray, height: int, width: int, crop_box=None) -> np.ndarray:
@@ -159,19 +159,22 @@ class PriorMaskSampler:
 
     def keysets(
         self,
-        plane_labels: torch.Tensor,
-        line_labels: torch.Tensor,
+        plane_labels: torch.Tensor | None,
+        line_labels: torch.Tensor | None,
         generator: torch.Generator | None = None,
         plane_index: tuple[torch.Tensor, torch.Tensor] | None = None,
         line_index: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        """Sample keysets on a batch of label maps (B, H, W), on their device.
+        """The point sets of a batch: ``{"plane": (idx, valid), "line": (idx, valid)}``, as
+        :meth:`~plnet_plugin.objective.PLNetPriors.keysets`.
 
-        ``plane_index`` / ``line_index`` are optional :func:`~plnet_plugin.sampling.instance_index`
-        results computed ahead (e.g. in DataLoader workers, after augmentation).
+        N_p tetrahedra on ``plane_labels`` and N_l triangles on ``line_labels`` (integer (B, H, W),
+        a map given as None is skipped), drawn with :func:`~plnet_plugin.sampling.sample_keysets`
+        on the labels' device from ``generator`` (None: torch's global generator; this sampler
+        has no generator of its own). ``plane_index`` / ``line_index`` are optional
+        :func:`~plnet_plugin.sampling.instance_index` results computed ahead (e.g. in DataLoader
+        workers, after augmentation).
         """
-        check_labels(plane_labels, "plane_labels")
-        check_labels(line_labels, "line_labels")
         return sample_keysets(
             plane_labels, line_labels, self.num_plane_sets, self.num_line_sets, generator, plane_index, line_index
         )
