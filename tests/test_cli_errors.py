@@ -187,6 +187,8 @@ def test_eval_skip_bad_scores_the_readable_images(files, checkpoint, capsys):  #
     ("demo", ["--height", "100"], "height must be a positive multiple of 32, got 100"),
     ("ablate", ["--work", "{file}"], "argument --work:"),
     ("ablate", ["--test-images", "0"], "argument --test-images: must be >= 1"),
+    ("ablate", ["--pose-refine", "-1"], "pose_refine must be >= 0, got -1"),
+    ("ablate", ["--pose-translation-scale", "0"], "pose_translation_scale must be > 0"),
     ("train", ["--out", "{file}", "--data", "{empty}"], "is a file, expected a run folder"),
     ("train", ["--steps", "-1"], "max_steps must be >= 0"),
     ("train", ["--config", "{missing}"], "not found"),

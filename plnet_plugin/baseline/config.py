@@ -293,11 +293,14 @@ def _shown(value: Any) -> str:
     return str(value)
 
 
-def add_config_arguments(parser: argparse.ArgumentParser) -> None:
-    """One ``--flag`` per :class:`TrainConfig` field; defaults are ``SUPPRESS`` so only the flags
-    given on the command line override the file and the presets (see :func:`config_from_args`).
-    Each help line ends with the field's default, or the preset values that fill it."""
+def add_config_arguments(parser: argparse.ArgumentParser, names: tuple[str, ...] | None = None) -> None:
+    """One ``--flag`` per :class:`TrainConfig` field (of the fields ``names``, when given); defaults
+    are ``SUPPRESS`` so only the flags given on the command line override the file and the presets
+    (see :func:`config_from_args`). Each help line ends with the field's default, or the preset
+    values that fill it."""
     for f in dataclasses.fields(TrainConfig):
+        if names is not None and f.name not in names:
+            continue
         meta = f.metadata
         flags = meta.get("flag") or ("--" + f.name.replace("_", "-"),)
         kind = _field_type(f)

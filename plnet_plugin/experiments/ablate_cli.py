@@ -17,13 +17,18 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from plnet_plugin.baseline.config import add_config_arguments
 from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.budget_cli import add_budget_arguments, budget_arguments
 from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table
 
+#: the TrainConfig fields of the pose-network path that every run of the ablation shares, as
+#: ``plnet train``'s flags (not given: the synthetic preset)
+POSE_PATH = ("normalise_depth", "pose_translation_scale", "pose_refine")
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from plnet_plugin.arguments import device, int_at_least, output_dir, positive_float
+    from plnet_plugin.arguments import device, int_at_least, output_dir
 
     defaults = AblationBudget()
     parser.add_argument("--out", type=output_dir, default=Path("benchmarks/results"), help="where the results go")
@@ -39,14 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(0 = the paper: on from the start)")
     parser.add_argument("--plugin", dest="plugins", action="append", default=[],
                         help="extra plugin module for every run (repeatable), e.g. gt_prior_labels (default: none)")
-    parser.add_argument("--normalise-depth", action=argparse.BooleanOptionalAction, default=None,
-                        help="warp with the target depth divided by its mean (default: the synthetic preset, on)")
-    parser.add_argument("--pose-translation-scale", type=positive_float, default=None,
-                        help="pose decoder translation per unit of raw output (default: the synthetic preset, 0.1; "
-                             "Monodepth2: 0.01)")
-    parser.add_argument("--pose-refine", type=int, default=None,
-                        help="Gauss-Newton iterations per level of direct alignment refining the pose network's "
-                             "motion (default: the synthetic preset, 5; 0: off, Monodepth2's)")
+    add_config_arguments(parser, POSE_PATH)
     parser.add_argument("--name", default="ablation_synthetic",
                         help="file name stem of the results: NAME.json, NAME.md, NAME_points.png")
     parser.add_argument("--note", default="", help="a remark stored with the results, e.g. 'smoke run' (default: none)")
@@ -58,8 +56,7 @@ def main(args: argparse.Namespace) -> int:
 
     budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
                             device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
-                            normalise_depth=args.normalise_depth, pose_translation_scale=args.pose_translation_scale,
-                            pose_refine=args.pose_refine)
+                            **{name: getattr(args, name, None) for name in POSE_PATH})
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
                           getattr(args, "command_line", ""), args.note, args.name)
     for protocol in PROTOCOLS:

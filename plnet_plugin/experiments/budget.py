@@ -11,50 +11,54 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from plnet_plugin.baseline.config import POSE_SOURCES
+from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.data.synthetic.trajectory import CAMERA_MOTIONS
+
+
+def training_values(budget) -> dict:
+    """The :class:`~plnet_plugin.baseline.config.TrainConfig` fields a budget sets in every run (the
+    run's method, seed, data, folder and Table 3 overrides aside; the planar head's settings,
+    ``disparity_range`` and ``prior_warmup`` apply to some runs only,
+    :func:`~plnet_plugin.experiments.runs.train_config`)."""
+    values = {"dataset": "synthetic", "height": budget.height, "width": budget.width, "batch_size": budget.batch_size,
+              "lr": budget.lr, "max_steps": budget.steps, "lr_decay_epochs": [], "device": budget.device,
+              "save_every": max(1, budget.steps // 4), "log_every": max(1, budget.steps // 20),
+              "frame_step": budget.frame_step, "pose": budget.pose}
+    for name in ("normalise_depth", "pose_translation_scale", "pose_refine"):
+        if getattr(budget, name, None) is not None:
+            values[name] = getattr(budget, name)
+    return values
 
 
 def check_budget(budget) -> None:
     """Validate the fields of a budget in place (``seeds``/``plugins`` to tuples, ranges to floats).
 
+    The fields that become training settings are checked by
+    :meth:`~plnet_plugin.baseline.config.TrainConfig.validate`, on :func:`training_values` with the
+    planar head's start, the depth range and the warm-up.
+
     Raises:
-        ValueError: a count below 1, a size that is not a positive multiple of 32, an unknown
-            pose source, a bad frame step, learning rate, warm-up or disparity range, no seeds.
+        ValueError: a count below 1, no seeds, an unknown camera motion, a learning rate that is
+            not positive, a disparity range that is not 0 < min < max, or a training setting
+            ``TrainConfig`` refuses (naming the field).
     """
-    for name in ("steps", "batch_size", "train_scenes", "train_frames", "test_scenes", "test_frames"):
+    for name in ("steps", "train_scenes", "train_frames", "test_scenes", "test_frames"):
         if int(getattr(budget, name)) < 1:
             raise ValueError(f"{name} must be >= 1, got {getattr(budget, name)!r}")
-    for name in ("height", "width"):
-        value = getattr(budget, name)
-        if value < 32 or value % 32:
-            raise ValueError(f"{name} must be a positive multiple of 32, got {value!r}")
     if hasattr(budget, "seeds"):
         if not budget.seeds:
             raise ValueError("seeds must not be empty")
         budget.seeds = tuple(int(s) for s in budget.seeds)
-    if budget.pose not in POSE_SOURCES:
-        raise ValueError(f"pose must be one of {POSE_SOURCES}, got {budget.pose!r}")
-    scale = getattr(budget, "pose_translation_scale", None)
-    if scale is not None and not scale > 0:
-        raise ValueError(f"pose_translation_scale must be > 0, got {scale!r}")
-    refine = getattr(budget, "pose_refine", None)
-    if refine is not None and refine < 0:
-        raise ValueError(f"pose_refine must be >= 0, got {refine!r}")
     if budget.camera not in CAMERA_MOTIONS:
         raise ValueError(f"camera must be one of {tuple(CAMERA_MOTIONS)}, got {budget.camera!r}")
-    if budget.frame_step is not None and budget.frame_step < 1:
-        raise ValueError(f"frame_step must be >= 1, got {budget.frame_step!r}")
-    if budget.planar_init_depth is not None and not budget.planar_init_depth > 0:
-        raise ValueError(f"planar_init_depth must be > 0 metres or None, got {budget.planar_init_depth!r}")
-    if getattr(budget, "prior_warmup", 0) < 0:
-        raise ValueError(f"prior_warmup must be >= 0, got {budget.prior_warmup!r}")
     if not budget.lr > 0:
         raise ValueError(f"lr must be > 0, got {budget.lr!r}")
     low, high = (float(v) for v in budget.disparity_range)
     if not 0 < low < high:
         raise ValueError(f"disparity_range must be 0 < min < max, got {budget.disparity_range!r}")
     budget.disparity_range = (low, high)
+    TrainConfig(**training_values(budget), min_depth=low, max_depth=high, planar_init_depth=budget.planar_init_depth,
+                prior_warmup=getattr(budget, "prior_warmup", 0)).validate()
     if hasattr(budget, "plugins"):
         budget.plugins = tuple(str(p) for p in budget.plugins)
 

@@ -45,15 +45,10 @@ def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, prog
     planar head, and ``prior_warmup`` when the run has L_pc or L_lc. ``plugins`` are registered
     in the run."""
     from plnet_plugin.baseline.config import TrainConfig
+    from plnet_plugin.experiments.budget import training_values
 
-    values = {"method": method, "dataset": "synthetic", "data": str(data), "out": str(out), "height": budget.height,
-              "width": budget.width, "batch_size": budget.batch_size, "lr": budget.lr, "max_steps": budget.steps,
-              "lr_decay_epochs": [], "seed": seed, "device": budget.device, "progress": progress,
-              "save_every": max(1, budget.steps // 4), "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step,
-              "pose": budget.pose, "plugins": list(plugins)}
-    for name in ("normalise_depth", "pose_translation_scale", "pose_refine"):
-        if getattr(budget, name, None) is not None:
-            values[name] = getattr(budget, name)
+    values = {**training_values(budget), "method": method, "data": str(data), "out": str(out), "seed": seed,
+              "progress": progress, "plugins": list(plugins)}
     values.update(overrides)
     config = TrainConfig(**values).resolve()
     if config.head == "planar":
