@@ -159,9 +159,7 @@ class DemoBudget:
             PLNet's bounded planar head (0.5-20 m: with metric depth, Monodepth2's 0.1-10 m starts
             the disparity head at 0.19 m, 15x nearer than the rooms).
         planar_bounds: ``TrainConfig.planar_bounds`` of PLNet: its planar head predicts depth in
-            ``disparity_range`` too (default on; off: unbounded, as the reference code, which
-            starts at a median of about 8 m with a tail past 100 m and must then learn the metric
-            scale of the rooms; docs/experiments.md, section 2).
+            ``disparity_range`` too (default on; off: unbounded, as the reference code).
         planar_init_depth: ``TrainConfig.planar_init_depth`` of PLNet: its planar head starts as a
             fronto-parallel plane at this depth (default 3 m, about the rooms' median; None:
             PyTorch's random init, the reference code).
