@@ -8,8 +8,8 @@ into the target view; with the pose network and ``normalise_depth`` the warp use
 divided by its per-image mean, and with ``pose_refine`` the motion is first refined by direct
 alignment (:mod:`~plnet_plugin.baseline.direct_alignment`), the network learning it through
 ``L_pose``. The photometric, smoothness and extra-loss hooks
-(:mod:`~plnet_plugin.baseline.hookspec`) return named weighted terms; each term is averaged over
-the scales and the total is their sum.
+(:mod:`~plnet_plugin.baseline.hookspec`) return named weighted terms; each is averaged over the
+scales, ``L_pose`` is computed once per batch, and the total is their sum.
 """
 
 from __future__ import annotations
