@@ -51,10 +51,9 @@ DATASET_PRESETS: dict[str, dict[str, Any]] = {
             "normalise_depth": False, "pose_translation_scale": 0.01, "pose_refine": 0, "prior_warmup": 0},
     "folder": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 1,
                "normalise_depth": False, "pose_translation_scale": 0.01, "pose_refine": 0, "prior_warmup": 0},
-    # from scratch on 2 CPU cores: 96x128, the walking camera at k = 5 (about 4 px of flow, nearly
-    # all of it translation), a pose path whose scale cannot lag the depth's, the pose network's
-    # motion refined by direct alignment, and a warm-up of L_pc / L_lc over the first half of
-    # 1200 steps (docs/self_supervised.md)
+    # from scratch on a CPU: 96x128, the walking camera at k = 5, a pose path whose scale cannot lag
+    # the depth's, the pose network's motion refined by direct alignment, and a warm-up of L_pc /
+    # L_lc over the first half of 1200 steps (why: docs/self_supervised.md)
     "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 6, "max_steps": 1200, "lr_decay_epochs": [],
                   "frame_step": 5, "normalise_depth": True, "pose_translation_scale": 0.1, "pose_refine": 5,
                   "prior_warmup": 600},

@@ -74,18 +74,15 @@ class AblationBudget:
         lr: Adam learning rate (the paper's 1e-4).
         seeds: training seeds; every row runs once per seed.
         train_scenes, train_frames: synthetic train split (scenes x frames per scene).
-        test_scenes, test_frames: synthetic test split (disjoint rooms). 32 rooms x 10 frames: one
-            run's AbsRel ranges from 0.07 to 0.37 between rooms, and 4 rooms x 20 frames ranked
-            the heads differently from other held-out rooms (docs/experiments.md).
+        test_scenes, test_frames: synthetic test split (disjoint rooms; why 32 rooms:
+            docs/experiments.md, 3.7).
         test_images: evaluate on the first N test frames (None = all).
         frame_step: k, source frames at t - k and t + k (None: the synthetic preset, 5).
         pose: ``"net"`` (the pose network, the paper's setting) or ``"gt"`` (the rendered camera
             motion: a control that isolates what the depth terms do, see docs/experiments.md).
         disparity_range: (min, max) depth of the sigmoid disparity head of rows (b) and (d), and
-            of the planar head when it is bounded (Monodepth2's 0.1-10 m by default). With
-            ``pose="gt"`` depth is metric and that range starts the disparity head at 0.19 m, 15x
-            nearer than the rooms, where a seed can slide into the sigmoid's flat far end
-            (depth = max everywhere); 0.5-20 m starts it at 1 m.
+            of the planar head when it is bounded (Monodepth2's 0.1-10 m by default; with
+            ``pose="gt"`` depth is metric and the control uses 0.5-20 m, docs/experiments.md, 3.1).
         camera: camera-motion preset of the rendered rooms (``CAMERA_MOTIONS``): ``"walk"``
             (walking pace, steady heading) or ``"handheld"`` (slow, turning to face the room, whose
             flow is mostly rotation; docs/synthetic.md).
@@ -139,11 +136,8 @@ class AblationBudget:
 class DemoBudget:
     """The budget of ``plnet demo``: one seed, the ablation's train split and eight test rooms.
 
-    The defaults warp with the rendered camera motion (``pose="gt"``): with the pose network and
-    direct alignment, depth from scratch takes the synthetic preset's 1200 steps, half an hour or
-    more on 2 CPU cores (docs/self_supervised.md), while with the true motion both methods learn
-    depth in the 800 steps that fit the demo's minutes. docs/experiments.md gives the measured
-    time of the defaults.
+    The defaults warp with the rendered camera motion (``pose="gt"``); why, and what they cost:
+    docs/experiments.md, section 2.
 
     Attributes:
         steps: optimiser steps per method.
