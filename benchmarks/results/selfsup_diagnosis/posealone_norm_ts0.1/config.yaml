@@ -1,5 +1,5 @@
 dataset: synthetic
-data: /work/s13/walk
+data: DATA
 height: 96
 width: 128
 frames: 3
@@ -41,7 +41,7 @@ seed: 0
 device: auto
 amp: false
 max_nonfinite: 10
-out: /work/s13/runs/posealone_norm_ts0.1
+out: OUT
 save_every: 300
 log_every: 10
 tensorboard: false

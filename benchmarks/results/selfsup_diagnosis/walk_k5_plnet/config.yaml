@@ -1,5 +1,5 @@
 dataset: synthetic
-data: /work/s13/walk
+data: DATA
 height: 96
 width: 128
 frames: 3
@@ -39,7 +39,7 @@ seed: 0
 device: auto
 amp: false
 max_nonfinite: 10
-out: /work/s13/runs/walk_k5_plnet
+out: OUT
 save_every: 500
 log_every: 25
 tensorboard: false
