@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from plnet_plugin.baseline.config import TrainConfig
+from plnet_plugin.baseline.config import PLANAR_PARAMS, TrainConfig
 from plnet_plugin.data.synthetic.trajectory import CAMERA_MOTIONS
 
 
@@ -51,6 +51,8 @@ def check_budget(budget) -> None:
         budget.seeds = tuple(int(s) for s in budget.seeds)
     if budget.camera not in CAMERA_MOTIONS:
         raise ValueError(f"camera must be one of {tuple(CAMERA_MOTIONS)}, got {budget.camera!r}")
+    if getattr(budget, "planar_param", "coefficients") not in PLANAR_PARAMS:
+        raise ValueError(f"planar_param must be one of {PLANAR_PARAMS}, got {budget.planar_param!r}")
     if not budget.lr > 0:
         raise ValueError(f"lr must be > 0, got {budget.lr!r}")
     low, high = (float(v) for v in budget.disparity_range)
@@ -98,6 +100,9 @@ class AblationBudget:
         planar_init_depth: ``TrainConfig.planar_init_depth`` of the planar rows: they start as a
             fronto-parallel plane at this depth (metres; None: PyTorch's random init, the
             reference code).
+        planar_param: ``TrainConfig.planar_param`` of the planar rows: ``"coefficients"`` (the
+            paper's c~) or ``"disparity"`` (a sigmoid inverse depth in ``disparity_range`` and two
+            plane slopes; ``PlanarHead``'s docstring).
         plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
             ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
             L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
@@ -127,6 +132,7 @@ class AblationBudget:
     pose_refine: int | None = None
     planar_bounds: bool = False
     planar_init_depth: float | None = None
+    planar_param: str = "coefficients"
 
     def __post_init__(self) -> None:
         check_budget(self)
@@ -157,6 +163,9 @@ class DemoBudget:
         planar_init_depth: ``TrainConfig.planar_init_depth`` of PLNet: its planar head starts as a
             fronto-parallel plane at this depth (default 3 m, about the rooms' median; None:
             PyTorch's random init, the reference code).
+        planar_param: ``TrainConfig.planar_param`` of PLNet (``"coefficients"``, the paper's c~, or
+            ``"disparity"``, a sigmoid inverse depth in ``disparity_range`` and two plane slopes;
+            the latter takes neither ``planar_bounds`` nor ``planar_init_depth``).
         camera: camera-motion preset of the rendered rooms (``CAMERA_MOTIONS``): ``"walk"``
             (walking pace, steady heading) or ``"handheld"`` (slow, turning to face the room, whose
             flow is mostly rotation; docs/synthetic.md).
@@ -187,6 +196,7 @@ class DemoBudget:
     parallel_runs: int = 2
     planar_bounds: bool = True
     planar_init_depth: float | None = 3.0
+    planar_param: str = "coefficients"
 
     def __post_init__(self) -> None:
         check_budget(self)

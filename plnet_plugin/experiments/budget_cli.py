@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from plnet_plugin.arguments import int_at_least, positive_float
-from plnet_plugin.baseline.config import POSE_SOURCES
+from plnet_plugin.baseline.config import PLANAR_PARAMS, POSE_SOURCES
 from plnet_plugin.data.synthetic.trajectory import CAMERA_MOTIONS
 from plnet_plugin.experiments.budget import AblationBudget, DemoBudget
 
@@ -45,6 +45,9 @@ def add_budget_arguments(parser: argparse.ArgumentParser, defaults: AblationBudg
                         metavar="METRES|none",
                         help="start the planar head as a fronto-parallel plane at this depth (none: PyTorch's random "
                              "init, the reference code)" + ("" if defaults.planar_init_depth else " (default: none)"))
+    parser.add_argument("--planar-param", choices=PLANAR_PARAMS, default=defaults.planar_param,
+                        help="what the planar head predicts: the paper's plane coefficients c~, or a sigmoid inverse "
+                             "depth in --disparity-range and two plane slopes" + f" (default: {defaults.planar_param})")
     parser.add_argument("--camera", choices=tuple(CAMERA_MOTIONS), default=defaults.camera,
                         help="camera motion of the rendered rooms: walk (walking pace, steady heading) or handheld "
                              "(slow, turning to face the room: mostly rotation)")
@@ -57,4 +60,5 @@ def budget_arguments(args: argparse.Namespace) -> dict:
             "lr": args.lr, "train_scenes": args.train_scenes, "train_frames": args.train_frames,
             "test_scenes": args.test_scenes, "test_frames": args.test_frames, "frame_step": args.frame_step,
             "pose": args.pose, "disparity_range": tuple(args.disparity_range), "camera": args.camera,
-            "planar_bounds": args.planar_bounds, "planar_init_depth": args.planar_init_depth}
+            "planar_bounds": args.planar_bounds, "planar_init_depth": args.planar_init_depth,
+            "planar_param": args.planar_param}
