@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Mapping, Sequence
 from contextlib import contextmanager
@@ -67,6 +68,22 @@ def freeze_unused_disparity_convs(depth_net: nn.Module, planar: bool) -> int:
     for conv in unused:
         conv.requires_grad_(False)
     return len(unused)
+
+
+def check_resumed_settings(stored: Mapping | None, settings: Mapping, name: str) -> None:
+    """Raise ValueError when a Lightning run resumed from a checkpoint (``Trainer.fit(ckpt_path=...)``)
+    was built with other :func:`with_priors` settings than the run that wrote it, naming each
+    setting and both values (a checkpoint without stored settings is not checked)."""
+    if stored is None:
+        return
+    diff = {k: (stored.get(k), v) for k, v in settings.items() if stored.get(k) != v}
+    if diff:
+        raise ValueError(
+            f"resuming from a checkpoint of with_priors({name}) with other settings: "
+            + ", ".join(f"{k}: checkpoint {a!r} vs this run {b!r}" for k, (a, b) in diff.items())
+            + "; build the class with the checkpoint's settings, or start a new run from its weights "
+            "(load_from_checkpoint, then Trainer.fit without ckpt_path)"
+        )
 
 
 def with_priors(
@@ -136,6 +153,10 @@ def with_priors(
         weights = PriorWeights(cos=0.0, pc=weights.pc, lc=weights.lc, ssp=weights.ssp)
     mean_view, std_view = _channel_view(mean, "mean"), _channel_view(std, "std")
     planar = method == "plnet"
+    settings = {"method": method, "weights": dataclasses.asdict(weights), "warmup": int(warmup),
+                "mean": mean_view.flatten().tolist(), "std": std_view.flatten().tolist(), "seed": seed,
+                "num_plane_sets": num_plane_sets, "num_line_sets": num_line_sets, "modulation": modulation,
+                "feature_module": feature_module, "in_channels": in_channels}
 
     class WithPriors(cls):
         def __init__(self, *args, **kwargs):
@@ -196,7 +217,8 @@ def with_priors(
 
         def on_save_checkpoint(self, checkpoint: dict) -> None:
             super().on_save_checkpoint(checkpoint)
-            checkpoint[CHECKPOINT_KEY] = {"method": method, "generator": self.plnet_priors.get_rng_state()}
+            checkpoint[CHECKPOINT_KEY] = {"method": method, "settings": settings,
+                                          "generator": self.plnet_priors.get_rng_state()}
 
         def on_load_checkpoint(self, checkpoint: dict) -> None:
             super().on_load_checkpoint(checkpoint)
@@ -210,6 +232,8 @@ def with_priors(
                     f"the checkpoint was written by with_priors(method={saved['method']!r}); "
                     f"load it with with_priors({cls.__name__}, method={saved['method']!r})"
                 )
+            if self._trainer is not None and self.trainer.state.fn == "fit":
+                check_resumed_settings(saved.get("settings"), settings, cls.__name__)
             if saved["generator"] is not None:
                 self.plnet_priors.set_rng_state(saved["generator"])
 

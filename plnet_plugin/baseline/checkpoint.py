@@ -132,13 +132,15 @@ def load_failure(exc: Exception) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", required: tuple[str, ...] = ()) -> dict:
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", required: tuple[str, ...] = (),
+                    mmap: bool = False) -> dict:
     """``torch.load(path, weights_only=True)`` with clear errors.
 
     Args:
         path: checkpoint file.
         map_location: where tensors go (default CPU).
         required: keys the checkpoint must contain.
+        mmap: map the tensors' storage from the file instead of reading it (for the plain values).
 
     Raises:
         CheckpointError: missing file, unreadable/corrupt file, not a dict, or missing keys.
@@ -149,7 +151,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", 
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} not found")
     try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+        ckpt = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap)
     except Exception as exc:
         raise CheckpointError(
             f"checkpoint {str(path)!r} is corrupt or not a plnet_plugin checkpoint ({load_failure(exc)})"
@@ -173,12 +175,17 @@ def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], what: st
         ) from exc
 
 
+def config_differences(stored: dict, config, fields) -> dict[str, tuple[Any, Any]]:
+    """``{field: (stored value, config's value)}`` of the ``fields`` in which a stored config
+    (:func:`stored_config` fills the fields it lacks) and ``config`` differ."""
+    stored = stored_config(stored)
+    return {k: (stored.get(k), getattr(config, k)) for k in fields if stored.get(k) != getattr(config, k)}
+
+
 def check_compatible(path: str | Path, stored: dict, config, ignore: tuple[str, ...] = ()) -> None:
     """Raise :class:`CheckpointError` when the stored config's :data:`ARCHITECTURE_FIELDS` (but
     ``ignore``) differ from those of ``config``, the run the checkpoint is loaded into."""
-    stored = stored_config(stored)
-    diff = {k: (stored.get(k), getattr(config, k)) for k in ARCHITECTURE_FIELDS
-            if k not in ignore and stored.get(k) != getattr(config, k)}
+    diff = config_differences(stored, config, [k for k in ARCHITECTURE_FIELDS if k not in ignore])
     if diff:
         raise CheckpointError(
             f"checkpoint {str(path)!r} is incompatible with this run: "

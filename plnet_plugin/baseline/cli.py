@@ -5,12 +5,15 @@ Examples::
     plnet train                                   # PLNet on the synthetic set (generated on first use)
     plnet train --method baseline --steps 200 --out runs/base
     plnet train --dataset nyu --data /data/nyu --out runs/plnet3f            # the paper's schedule
-    plnet train --config my.yaml --w-lc 0 --resume                          # file + overrides, resumed
+    plnet train --config my.yaml --w-lc 0                                   # file + overrides
+    plnet train --out runs/base --resume --steps 400                        # continue runs/base to step 400
     plnet train --method baseline --steps 200 --out runs/base --overwrite  # start runs/base afresh
     torchrun --nproc_per_node 2 -m plnet_plugin train --steps 100           # DDP
 
 A run folder that already holds a run is refused unless ``--resume`` (continue it) or
-``--overwrite`` (delete its files, start afresh) is given. Ctrl-C or SIGTERM finish the current
+``--overwrite`` (delete its files, start afresh) is given. A resumed run keeps the settings stored
+with its checkpoint; only those of :data:`~plnet_plugin.baseline.resume.RESUMABLE_FIELDS` may be
+given other values (:mod:`plnet_plugin.baseline.resume`). Ctrl-C or SIGTERM finish the current
 step, save ``last.pt`` at it and exit 130 / 143 with one line; a batch that cannot be read saves
 first and names the file.
 """
@@ -20,7 +23,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from plnet_plugin.baseline.config import add_config_arguments, config_from_args
+from plnet_plugin.baseline.config import TrainConfig, add_config_arguments, given_values
+from plnet_plugin.baseline.resume import resumable_flags, resume_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,7 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         const="last",
         default=None,
         metavar="PATH",
-        help="continue from a checkpoint (default with no PATH: <out>/checkpoints/last.pt)",
+        help="continue from a checkpoint (default with no PATH: <out>/checkpoints/last.pt) with the settings "
+             f"stored in it; only {resumable_flags()} may be given other values",
     )
     parser.add_argument("--overwrite", action="store_true",
                         help="start afresh in an --out that holds a run, deleting its checkpoints, metrics and config")
@@ -59,7 +64,8 @@ def main(args: argparse.Namespace) -> int:
     from plnet_plugin.baseline.interruption import TrainingInterrupted
     from plnet_plugin.baseline.trainer import NonFiniteLossError, Trainer
 
-    config = config_from_args(args, args.config)
+    given = given_values(args, args.config)
+    config = resume_config(given, args.resume) if args.resume else TrainConfig.from_dict(given).resolve()
     if args.print_config:
         import yaml
 

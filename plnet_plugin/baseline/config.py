@@ -18,6 +18,7 @@ Example:
 import argparse
 import dataclasses
 import json
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -219,34 +220,59 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "TrainConfig":
-        """Build from a dict; unknown keys raise ValueError (hyphens are accepted for underscores)."""
-        names = {f.name for f in dataclasses.fields(cls)}
+        """Build from a dict; unknown keys and values of the wrong type raise ValueError (hyphens
+        are accepted for underscores; integers are accepted for numbers)."""
+        hints = typing.get_type_hints(cls)
         clean = {str(k).replace("-", "_"): v for k, v in values.items()}
-        unknown = sorted(set(clean) - names)
+        unknown = sorted(set(clean) - set(hints))
         if unknown:
-            raise ValueError(f"unknown config keys {unknown}; valid keys: {sorted(names)}")
-        return cls(**clean)
+            raise ValueError(f"unknown config keys {unknown}; valid keys: {sorted(hints)}")
+        return cls(**{k: _typed(k, v, hints[k]) for k, v in clean.items()})
 
-    @classmethod
-    def from_file(cls, path: str | Path) -> "TrainConfig":
-        """Read a ``.yaml``/``.yml`` or ``.json`` file holding a mapping of field names."""
+    @staticmethod
+    def read_file(path: str | Path) -> dict[str, Any]:
+        """The mapping of field names in a ``.yaml``/``.yml`` or ``.json`` file, checked by
+        :meth:`from_dict`.
+
+        Raises:
+            FileNotFoundError: no such file.
+            ValueError: a folder, another suffix, unreadable text, a syntax error, not a mapping,
+                an unknown key or a value of the wrong type; the message names the file.
+        """
         path = Path(path)
         if path.is_dir():
             raise ValueError(f"config file {str(path)!r} is a folder, expected a .yaml or .json file")
         if not path.is_file():
             raise FileNotFoundError(f"config file {str(path)!r} not found")
-        text = path.read_text()
-        if path.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-
-            values = yaml.safe_load(text) or {}
-        elif path.suffix.lower() == ".json":
-            values = json.loads(text)
-        else:
+        suffix = path.suffix.lower()
+        if suffix not in (".yaml", ".yml", ".json"):
             raise ValueError(f"config file must end in .yaml, .yml or .json, got {str(path)!r}")
+        import yaml
+
+        try:
+            text = path.read_text()
+            values = json.loads(text) if suffix == ".json" else yaml.safe_load(text)
+        except (ValueError, yaml.YAMLError) as exc:
+            mark = getattr(exc, "problem_mark", None)
+            reason = (f"{exc.problem} at line {mark.line + 1}, column {mark.column + 1}"
+                      if mark is not None and getattr(exc, "problem", None) else " ".join(str(exc).split()))
+            raise ValueError(f"config file {str(path)!r} is not valid {'JSON' if suffix == '.json' else 'YAML'}: "
+                             f"{reason}") from None
+        if values is None:
+            values = {}
         if not isinstance(values, dict):
             raise ValueError(f"config file {str(path)!r} must hold a mapping, got {type(values).__name__}")
-        return cls.from_dict(values)
+        try:
+            config = TrainConfig.from_dict(values)
+        except ValueError as exc:
+            raise ValueError(f"config file {str(path)!r}: {exc}") from None
+        return {name: getattr(config, name) for name in (str(k).replace("-", "_") for k in values)}
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> "TrainConfig":
+        """Read a ``.yaml``/``.yml`` or ``.json`` file holding a mapping of field names
+        (:meth:`read_file`); the fields it lacks keep their defaults."""
+        return cls.from_dict(cls.read_file(path))
 
     def save(self, path: str | Path) -> None:
         """Write the config as YAML (``.yaml``/``.yml``) or JSON (otherwise)."""
@@ -257,6 +283,25 @@ class TrainConfig:
             path.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
         else:
             path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+
+
+def _typed(name: str, value: Any, hint: Any) -> Any:
+    """``value`` checked against the field's type hint (an int is taken for a float, as a float)."""
+    options = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+    if value is None and type(None) in options:
+        return value
+    for option in (o for o in options if o is not type(None)):
+        if typing.get_origin(option) is list:
+            item = typing.get_args(option)[0]
+            if isinstance(value, list) and all(isinstance(v, item) and not isinstance(v, bool) for v in value):
+                return value
+        elif option is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        elif isinstance(value, option) and (option is bool or not isinstance(value, bool)):
+            return value
+    expected = " or ".join("none" if o is type(None) else f"a list of {typing.get_args(o)[0].__name__}"
+                           if typing.get_origin(o) is list else o.__name__ for o in options)
+    raise ValueError(f"{name} must be {expected}, got {value!r}")
 
 
 def _field_type(f: dataclasses.Field) -> type:
@@ -317,11 +362,14 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(*flags, **kwargs)
 
 
+def given_values(args: argparse.Namespace, config_file: str | Path | None = None) -> dict[str, Any]:
+    """The settings given: the keys of ``config_file``, then the flags present in ``args`` (those
+    of :func:`add_config_arguments` are absent unless typed on the command line)."""
+    values = TrainConfig.read_file(config_file) if config_file else {}
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    return {**values, **{key: value for key, value in vars(args).items() if key in names}}
+
+
 def config_from_args(args: argparse.Namespace, config_file: str | Path | None = None) -> TrainConfig:
     """Dataclass defaults, then ``config_file``, then the flags present in ``args``; resolved."""
-    values = TrainConfig.from_file(config_file).to_dict() if config_file else TrainConfig().to_dict()
-    names = {f.name for f in dataclasses.fields(TrainConfig)}
-    for key, value in vars(args).items():
-        if key in names:
-            values[key] = value
-    return TrainConfig.from_dict(values).resolve()
+    return TrainConfig.from_dict(given_values(args, config_file)).resolve()

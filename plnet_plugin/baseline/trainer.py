@@ -55,6 +55,7 @@ from plnet_plugin.baseline.plugins import (
     plugin_names,
 )
 from plnet_plugin.baseline.pose import pose_scalars
+from plnet_plugin.baseline.resume import check_resume, checkpoint_path, read_stored_config, truncate_metrics
 from plnet_plugin.baseline.run_folder import (
     check_run_folder,
     clear_run_folder,
@@ -112,8 +113,10 @@ class Trainer:
             raise ValueError(f"--amp needs a CUDA device, got device {str(self.device)!r}")
         self.out = Path(cfg.out)
         self.ckpt_dir = self.out / "checkpoints"
-        resume = None if resume is None else self.ckpt_dir / "last.pt" if str(resume) == "last" else Path(resume)
+        resume = None if resume is None else checkpoint_path(self.out, resume)
         check_run_folder(self.out, resume, overwrite)
+        if resume is not None:
+            check_resume(resume, read_stored_config(resume), cfg)
         self.overwrite = overwrite
 
         torch.manual_seed(cfg.seed)
@@ -323,6 +326,7 @@ class Trainer:
         if self.is_main:
             if self.overwrite:
                 clear_run_folder(self.out)
+            truncate_metrics(self.out / "metrics.jsonl", self.step)
             self.out.mkdir(parents=True, exist_ok=True)
             remove_stale_temporaries(self.ckpt_dir)
             cfg.save(self.out / "config.yaml")
