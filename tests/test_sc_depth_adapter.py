@@ -79,18 +79,21 @@ def test_shims_are_idempotent_and_keep_imagenet_weights_offline_safe(tmp_path):
     assert scd.apply_compat_shims() == ()   # the module import above applied them all
     url = ResNet18_Weights.IMAGENET1K_V1.url
     assert resnet.model_urls["resnet18"] == url
-    with pytest.warns(UserWarning, match="resnet18 starts from random weights"):
-        state = torch.hub.load_state_dict_from_url(url)         # the pose encoder's path
-    assert state.keys() == resnet18().state_dict().keys()
-    with pytest.warns(UserWarning, match="cannot download"):
-        resnet18(weights="IMAGENET1K_V1")                       # the depth encoder's path
-    with pytest.raises(urllib.error.URLError):                   # other files: the error as before
-        torch.hub.load_state_dict_from_url("https://example.invalid/other.pth")
-    cached = {"marker": torch.arange(3)}
-    folder = Path(torch.hub.get_dir()) / "checkpoints"
-    folder.mkdir(parents=True, exist_ok=True)
-    torch.save(cached, folder / Path(url).name)
-    assert torch.equal(torch.hub.load_state_dict_from_url(url)["marker"], cached["marker"])   # a cached file loads
+    with pytest.raises(urllib.error.URLError):                   # outside the block: the libraries' own
+        torch.hub.load_state_dict_from_url(url)
+    with scd.offline_imagenet_weights():
+        with pytest.warns(UserWarning, match="RANDOM WEIGHTS.*resnet18 starts from random weights"):
+            state = torch.hub.load_state_dict_from_url(url)     # the pose encoder's path
+        assert state.keys() == resnet18().state_dict().keys()
+        with pytest.warns(UserWarning, match="cannot download"):
+            resnet18(weights="IMAGENET1K_V1")                   # the depth encoder's path
+        with pytest.raises(urllib.error.URLError):               # other files: the error as before
+            torch.hub.load_state_dict_from_url("https://example.invalid/other.pth")
+        cached = {"marker": torch.arange(3)}
+        folder = Path(torch.hub.get_dir()) / "checkpoints"
+        folder.mkdir(parents=True, exist_ok=True)
+        torch.save(cached, folder / Path(url).name)
+        assert torch.equal(torch.hub.load_state_dict_from_url(url)["marker"], cached["marker"])   # a cached file loads
 
 
 def test_lightning2_runs_validation_epoch_end_with_the_step_outputs(tmp_path):
@@ -122,7 +125,8 @@ def test_loggers_without_images_take_them(tmp_path):
     logger = pl.loggers.CSVLogger(tmp_path)
     logger.experiment.add_images("val/img_depth_0", torch.rand(1, 3, 8, 8), 3)
     assert (Path(logger.experiment.log_dir) / "images" / "val_img_depth_0_000003.png").is_file()
-    no_logger = pl.LightningModule().logger                       # logger=False, or no trainer yet
+    assert pl.LightningModule().logger is None                    # Lightning's own is untouched
+    no_logger = scd.with_priors(systems.SC_Depth)(opts()).logger  # logger=False, or no trainer yet
     assert not no_logger and no_logger.experiment.add_images("x", torch.rand(1, 3, 2, 2), 0) is None
 
 
@@ -246,7 +250,8 @@ def test_priors_checkpoints_keep_the_frameworks_keys_and_plain_ones_start_plnet(
     run = trainer(tmp_path, max_steps=1)
     run.fit(system, module(data))
     run.save_checkpoint(tmp_path / "priors.ckpt")
-    plain = systems.SC_Depth.load_from_checkpoint(tmp_path / "priors.ckpt")   # strict: same keys
+    with scd.offline_imagenet_weights():
+        plain = systems.SC_Depth.load_from_checkpoint(tmp_path / "priors.ckpt")   # strict: same keys
     for key, value in plain.state_dict().items():
         assert torch.equal(value, system.state_dict()[key])
     run = trainer(tmp_path, max_steps=1)

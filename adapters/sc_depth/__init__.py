@@ -11,8 +11,11 @@ Five lines, none of which edits the user's checkout (on ``sys.path``)::
     pl.Trainer(accelerator="auto", max_epochs=20).fit(system, dm)
 
 - :func:`apply_compat_shims` (``shims.py``): what the checkout needs from current torchvision,
-  torch and Lightning 2 (offline-safe ImageNet weights, ``model_urls``, ``validation_epoch_end``,
-  a CSV logger that takes images, its options namespace in ``weights_only`` checkpoints).
+  torch and Lightning 2 (``model_urls``, ``validation_epoch_end``, a CSV logger that takes images,
+  its options namespace in ``weights_only`` checkpoints); :func:`remove_compat_shims` or the
+  context manager :func:`compat_shims` undo them. :func:`offline_imagenet_weights`: random
+  ResNet weights, with a warning, when the ImageNet files cannot be downloaded (in force while a
+  :func:`with_priors` system is built).
 - :func:`with_priors` (``system.py``): a subclass of the system whose ``training_step`` adds
   :class:`~plnet_plugin.objective.PLNetPriors` on the target depth.
 - :class:`DataModule` (``data.py``): this package's readers in sc_depth_pl's batch format, plus
@@ -27,6 +30,10 @@ from plnet_plugin.lazy import lazy_exports
 
 _EXPORTS: dict[str, str] = {
     "apply_compat_shims": "plnet_plugin.adapters.sc_depth.shims",
+    "remove_compat_shims": "plnet_plugin.adapters.sc_depth.shims",
+    "compat_shims": "plnet_plugin.adapters.sc_depth.shims",
+    "offline_imagenet_weights": "plnet_plugin.adapters.sc_depth.shims",
+    "adapt_epoch_end_hooks": "plnet_plugin.adapters.sc_depth.shims",
     "with_priors": "plnet_plugin.adapters.sc_depth.system",
     "DataModule": "plnet_plugin.adapters.sc_depth.data",
     "SCDepthItems": "plnet_plugin.adapters.sc_depth.data",

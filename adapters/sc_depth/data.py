@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 
 import pytorch_lightning as pl
@@ -194,7 +195,8 @@ class DataModule(pl.LightningDataModule):
         return _Prepare(steps) if steps else None
 
     def _named_datasets(self) -> tuple[Dataset, Dataset]:
-        """The augmented train and plain val readers of a named dataset."""
+        """The augmented train reader of a named dataset, with the label maps (and pseudo depth), and
+        its plain val reader, without them."""
         entry = training_reader(self.dataset)
         if self.data is None:
             raise ValueError(f"dataset={self.dataset!r} needs data=, the dataset folder")
@@ -204,7 +206,9 @@ class DataModule(pl.LightningDataModule):
             prepare=self._prepare(), seed=self.seed,
         )
         cls = entry.reader()
-        return cls(self.data, train_split, options=options, augment=self.augment), cls(self.data, val_split, options=options)
+        validation = dataclasses.replace(options, prepare=None)   # validation batches use neither labels nor pseudo depth
+        return (cls(self.data, train_split, options=options, augment=self.augment),
+                cls(self.data, val_split, options=validation))
 
     def setup(self, stage: str | None = None) -> None:
         if self.train_dataset is not None:

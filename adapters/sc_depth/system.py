@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import pickle
 import warnings
 from collections.abc import Mapping, Sequence
 from contextlib import contextmanager
@@ -10,6 +11,7 @@ from contextlib import contextmanager
 import torch
 from torch import nn
 
+from plnet_plugin.adapters.sc_depth.shims import NULL_LOGGER, offline_imagenet_weights
 from plnet_plugin.head import IntrinsicsBoundNet, wrap_depth_net
 from plnet_plugin.objective import PLNetPriors, PriorWeights
 
@@ -68,6 +70,12 @@ def freeze_unused_disparity_convs(depth_net: nn.Module, planar: bool) -> int:
     for conv in unused:
         conv.requires_grad_(False)
     return len(unused)
+
+
+def _rebuild(cls: type, options: dict):
+    """An empty instance of ``with_priors(cls, **options)``, for unpickling (its state follows)."""
+    system = with_priors(cls, **options)
+    return system.__new__(system)
 
 
 def check_resumed_settings(stored: Mapping | None, settings: Mapping, name: str) -> None:
@@ -141,6 +149,9 @@ def with_priors(
         ``with_priors(SC_Depth, method=...).load_from_checkpoint(path)`` and predict with
         ``system.predict_depth(image, K)``.
     """
+    options = {"method": method, "weights": weights, "warmup": warmup, "mean": mean, "std": std, "seed": seed,
+               "num_plane_sets": num_plane_sets, "num_line_sets": num_line_sets, "intrinsics": intrinsics,
+               "modulation": modulation, "feature_module": feature_module, "in_channels": in_channels}
     if not isinstance(cls, type):
         raise ValueError(f"cls must be a LightningModule class, got {type(cls).__name__}")
     if method not in METHODS:
@@ -160,7 +171,8 @@ def with_priors(
 
     class WithPriors(cls):
         def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
+            with offline_imagenet_weights():
+                super().__init__(*args, **kwargs)
             if not isinstance(getattr(self, "depth_net", None), nn.Module):
                 raise ValueError(f"{cls.__name__} has no depth_net module after __init__")
             self.plnet_priors = PLNetPriors(
@@ -170,6 +182,24 @@ def with_priors(
             if planar:
                 wrapped = wrap_depth_net(self.depth_net, {0: feature_module}, in_channels, modulation)
                 self.depth_net = IntrinsicsBoundNet(wrapped, intrinsics=intrinsics)
+
+        def __reduce__(self):
+            """Pickled as ``with_priors(cls, ...)`` and the instance's state, so that a process
+            started by ``strategy="ddp_spawn"`` rebuilds the class. A ``method="plnet"`` system is
+            refused: PlanarHead reads its features through forward hooks, which do not pickle."""
+            if planar:
+                raise pickle.PicklingError(
+                    f"a with_priors({cls.__name__}, method='plnet') system cannot be pickled (PlanarHead reads its "
+                    "features through forward hooks), and strategy='ddp_spawn' pickles it: use strategy='ddp'"
+                )
+            return _rebuild, (cls, options), self.__getstate__()
+
+        @property
+        def logger(self):
+            """The Lightning logger, or a falsy :class:`~plnet_plugin.adapters.sc_depth.shims.NullLogger`
+            on which the checkout's ``self.logger.experiment.add_images`` does nothing."""
+            found = super().logger
+            return NULL_LOGGER if found is None else found
 
         @contextmanager
         def _depth_calls(self, K):
