@@ -50,7 +50,9 @@ class PlanarHead(nn.Module):
         - rays: (B, 3, H, W) or (1, 3, H, W) from :func:`~plnet_plugin.geometry.pixel_rays` at the same (H, W).
         - output: dict with ``"raw"`` (c~), ``"coeff"`` (modulated c), ``"normal"`` (unit, -c/|c|),
           each (B, 3, H, W), and ``"disp"`` (inverse depth used for ``depth``) and ``"depth"``,
-          each (B, 1, H, W).
+          each (B, 1, H, W). ``"raw"`` has the convolution's dtype; the geometry (``"coeff"``
+          onwards) is computed in float32 at least, so float16 and bfloat16 features (mixed
+          precision) give float32 outputs and no 1/0 where the clipped disparity is 0.
 
     Example:
         >>> import plnet_plugin as pp
@@ -99,7 +101,8 @@ class PlanarHead(nn.Module):
         check_tensor(rays, "rays", 4, channels=3)
         check_same_grid(features, "features", rays, "rays", broadcast_batch=True)
         raw = self.conv(features)
-        coeff, disp = coefficients_to_disparity(raw, rays.to(raw.dtype), modulation=self.modulation)
+        geometry = torch.promote_types(raw.dtype, torch.float32)  # float16 / bfloat16 (mixed precision): float32
+        coeff, disp = coefficients_to_disparity(raw.to(geometry), rays.to(geometry), modulation=self.modulation)
         disp = self.bound_disparity(disp)
         return {
             "raw": raw,

@@ -37,7 +37,8 @@ def line_consistency(
         keysets: precomputed ``(idx (B, S, 3), valid (B,))`` from ``sample_point_sets``.
 
     Returns:
-        Scalar tensor; 0 that keeps the graph when no image has a line.
+        Scalar tensor, float32 at least (float16 / bfloat16 points are upcast before the products);
+        0 that keeps the graph when no image has a line.
 
     Example:
         >>> import plnet_plugin as pp

@@ -39,7 +39,8 @@ def plane_consistency(
         keysets: precomputed ``(idx (B, S, 4), valid (B,))`` from ``sample_point_sets``.
 
     Returns:
-        Scalar tensor; 0 that keeps the graph when no image has an instance.
+        Scalar tensor, float32 at least (float16 / bfloat16 points are upcast before the products);
+        0 that keeps the graph when no image has an instance.
 
     Example:
         >>> import plnet_plugin as pp

@@ -38,12 +38,14 @@ def point_set_loss(
 ) -> torch.Tensor:
     """Mean residual over point sets sampled inside label instances.
 
-    ``residual`` maps gathered sets (B, S, set_size, 3) to one value per set (B, S). The mean runs
+    ``residual`` maps gathered sets (B, S, set_size, 3) to one value per set (B, S), computed in
+    float32 at least (float16 and bfloat16 points, as under mixed precision, are upcast). The mean runs
     over the sets of images that have any instance; with none, the result is a zero that keeps
     the autograd graph of ``points``.
     """
     check_tensor(points, "points", 4, channels=3)
     check_finite(points, "points")
+    points = points.to(torch.promote_types(points.dtype, torch.float32))  # triple products of float16 lose the sets
     if keysets is None:
         if labels is None:
             raise ValueError("give labels (B, H, W) or precomputed keysets=(idx, valid)")
