@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 from test_cli_errors import assert_one_line_error, run
 from test_train_safety import common
 from test_trainer import tiny_config, write_tiny_video
@@ -108,3 +109,29 @@ def test_a_resume_after_a_kill_logs_each_step_once(video, tmp_path):
     Trainer(tiny_config(tmp_path, video, max_steps=4), resume="last").train()
     rows = [json.loads(line) for line in metrics.read_text().splitlines()]
     assert [r["step"] for r in rows] == [1, 2, 3, 4] and rows[2]["loss"] != 9.0
+
+
+def test_a_cuda_rng_state_of_more_devices_than_present_restores_the_current_ones(monkeypatch):
+    from plnet_plugin.baseline import checkpoint
+
+    restored = []
+
+    def one_device(state, device="cuda"):                            # a machine with one CUDA device
+        index = device if isinstance(device, int) else torch.device(device).index or 0
+        if index >= 1:
+            raise IndexError(f"no CUDA device {index}")
+        restored.append((index, state.clone()))
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    monkeypatch.setattr(torch.cuda, "current_device", lambda: 0)
+    monkeypatch.setattr(torch.cuda, "set_rng_state", one_device)
+    monkeypatch.setattr(torch.cuda.random, "set_rng_state", one_device)
+    state = checkpoint.rng_state()
+    state["cuda"] = torch.stack([torch.full((16,), i, dtype=torch.uint8) for i in range(8)])   # written with 8 GPUs
+    checkpoint.set_rng_state(state)
+    assert [(i, int(s[0])) for i, s in restored] == [(0, 0)]
+    restored.clear()
+    state["cuda"] = torch.full((1, 16), 5, dtype=torch.uint8)          # the one row of the writer's device
+    checkpoint.set_rng_state(state)
+    assert [(i, int(s[0])) for i, s in restored] == [(0, 5)]

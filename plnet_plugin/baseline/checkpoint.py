@@ -52,7 +52,8 @@ class CheckpointError(ValueError):
 
 
 def rng_state(generators: dict[str, torch.Generator] | None = None) -> dict[str, torch.Tensor]:
-    """The torch, CUDA, numpy and python RNG states (and those of ``generators``) as tensors."""
+    """The torch, numpy and python RNG states, that of the current CUDA device (once CUDA is in
+    use), and those of ``generators``, as tensors."""
     np_state = np.random.get_state()
     py_version, py_internal, py_gauss = random.getstate()
     state = {
@@ -65,10 +66,17 @@ def rng_state(generators: dict[str, torch.Generator] | None = None) -> dict[str,
         "python_gauss": torch.tensor([float("nan") if py_gauss is None else py_gauss], dtype=torch.float64),
     }
     if torch.cuda.is_available() and torch.cuda.is_initialized():
-        state["cuda"] = torch.stack(torch.cuda.get_rng_state_all())
+        state["cuda"] = torch.cuda.get_rng_state()[None]  # the device this process trains on, as a (1, L) row
     for name, gen in (generators or {}).items():
         state[f"generator/{name}"] = gen.get_state()
     return state
+
+
+def cuda_rng_row(rows: torch.Tensor, device: int) -> torch.Tensor:
+    """The stored CUDA RNG state to restore on CUDA device ``device``: the one row
+    :func:`rng_state` stores (the writer's own device), or, of a checkpoint that stored one row per
+    visible device, that device's row (the first when the writer saw fewer devices)."""
+    return rows[0] if len(rows) == 1 or device >= len(rows) else rows[device]
 
 
 def set_rng_state(state: dict[str, torch.Tensor], generators: dict[str, torch.Generator] | None = None) -> None:
@@ -81,7 +89,7 @@ def set_rng_state(state: dict[str, torch.Tensor], generators: dict[str, torch.Ge
     random.setstate((int(state["python_version"]), tuple(int(v) for v in state["python"].tolist()),
                      None if np.isnan(gauss) else gauss))
     if "cuda" in state and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(list(state["cuda"].cpu()))
+        torch.cuda.set_rng_state(cuda_rng_row(state["cuda"], torch.cuda.current_device()).cpu())
     for name, gen in (generators or {}).items():
         key = f"generator/{name}"
         if key in state:
