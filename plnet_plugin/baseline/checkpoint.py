@@ -21,8 +21,9 @@ import os
 import random
 import re
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import torch
@@ -96,18 +97,16 @@ def set_rng_state(state: dict[str, torch.Tensor], generators: dict[str, torch.Ge
             gen.set_state(state[key].cpu())
 
 
-def save_checkpoint(payload: dict[str, Any], path: str | Path) -> Path:
-    """Write ``payload`` atomically: a temporary file in the same folder, fsync, then rename.
-
-    A reader (or a run killed at any moment) sees either the previous complete file or the new
-    complete file, never a partial one.
-    """
+def write_atomically(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
+    """Call ``write(file)`` on a temporary file in ``path``'s folder, fsync it, then rename it to
+    ``path``: a reader (or a process killed at any moment) sees either the previous complete file
+    or the new complete file, never a partial one. Parent folders are created."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -120,6 +119,18 @@ def save_checkpoint(payload: dict[str, Any], path: str | Path) -> Path:
     finally:
         os.close(dir_fd)
     return path
+
+
+def write_text_atomically(path: str | Path, text: str) -> Path:
+    """:func:`write_atomically` of UTF-8 ``text``."""
+    return write_atomically(path, lambda fh: fh.write(text.encode()))
+
+
+def save_checkpoint(payload: dict[str, Any], path: str | Path) -> Path:
+    """Write ``payload`` atomically (:func:`write_atomically`): a reader, or a run killed at any
+    moment, sees either the previous complete file or the new complete file, never a partial one.
+    """
+    return write_atomically(path, lambda fh: torch.save(payload, fh))
 
 
 def load_failure(exc: Exception) -> str:

@@ -18,7 +18,13 @@ import json
 from pathlib import Path
 from typing import Any
 
-from plnet_plugin.baseline.checkpoint import CheckpointError, config_differences, load_checkpoint, stored_config
+from plnet_plugin.baseline.checkpoint import (
+    CheckpointError,
+    config_differences,
+    load_checkpoint,
+    stored_config,
+    write_text_atomically,
+)
 
 #: settings a resume may change: none of them changes what a step computes (``num_workers``: the
 #: data order and augmentation are seeded per sample; ``device``: up to the device's rounding)
@@ -112,7 +118,5 @@ def truncate_metrics(path: Path, step: int) -> int:
             kept.append(line)
     dropped = len(text.splitlines()) - len(kept)
     if dropped:
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text("".join(line + "\n" for line in kept))
-        tmp.replace(path)
+        write_text_atomically(path, "".join(line + "\n" for line in kept))
     return dropped

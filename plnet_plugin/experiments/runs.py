@@ -13,10 +13,12 @@ The budget arguments are an :class:`~plnet_plugin.experiments.budget.AblationBud
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import shutil
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import torch
@@ -25,15 +27,32 @@ import torch
 DISPLAY_FIELDS = ("progress", "log_every", "tensorboard", "save_every")
 
 
+@contextlib.contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``folder`` (``folder/.lock``, created with the folder) for the
+    block: processes sharing ``--work`` take turns (``fcntl.flock``, released when the process ends)."""
+    import fcntl
+
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".lock", "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
 def prepare_data(root: str | Path, budget, progress: bool = True) -> Path:
-    """Render the synthetic train and test splits into ``root`` (kept when already complete)."""
+    """Render the synthetic train and test splits into ``root`` (kept when already complete). One
+    process renders at a time (:func:`folder_lock`); the others then find the data complete."""
     from plnet_plugin.data.synthetic.writer import write_synthetic_dataset
 
     root = Path(root)
-    for split, scenes, frames in (("train", budget.train_scenes, budget.train_frames),
-                                  ("test", budget.test_scenes, budget.test_frames)):
-        write_synthetic_dataset(root, split, scenes=scenes, frames=frames, height=budget.height, width=budget.width,
-                                seed=budget.data_seed, camera=budget.camera, progress=progress)
+    with folder_lock(root):
+        for split, scenes, frames in (("train", budget.train_scenes, budget.train_frames),
+                                      ("test", budget.test_scenes, budget.test_frames)):
+            write_synthetic_dataset(root, split, scenes=scenes, frames=frames, height=budget.height,
+                                    width=budget.width, seed=budget.data_seed, camera=budget.camera, progress=progress)
     return root
 
 
@@ -86,7 +105,7 @@ def train_run(config) -> Path:
     while training with this config (``config.yaml`` matches) is resumed from ``last.pt``. Each
     case is said in one line on stderr.
     """
-    from plnet_plugin.baseline.checkpoint import save_weights, stored_config
+    from plnet_plugin.baseline.checkpoint import save_weights, write_text_atomically
     from plnet_plugin.baseline.config import TrainConfig
     from plnet_plugin.baseline.interruption import TrainingInterrupted
     from plnet_plugin.baseline.trainer import Trainer
@@ -95,7 +114,7 @@ def train_run(config) -> Path:
     weights, done, last = out / "model.pt", out / "done.json", out / "checkpoints" / "last.pt"
     identity = run_identity(config)
     wanted = _computed(identity)
-    stored = _computed(stored_config(json.loads(done.read_text()))) if done.is_file() else None
+    stored = _computed(read_done(done)) if done.is_file() else None
     if stored == wanted and weights.is_file():
         print(f"{out}: finished run of the same config, reused", file=sys.stderr)
         return weights
@@ -115,8 +134,34 @@ def train_run(config) -> Path:
                                   f"continues the run in {out}", exc.step) from None
     save_weights(last, weights)
     shutil.rmtree(out / "checkpoints")
-    done.write_text(json.dumps(identity, indent=1) + "\n")
+    write_text_atomically(done, json.dumps(identity, indent=1) + "\n")
     return weights
+
+
+def read_done(path: Path) -> dict:
+    """The run identity a finished run's ``done.json`` records, with the fields it lacks filled in
+    (:func:`~plnet_plugin.baseline.checkpoint.stored_config`).
+
+    Raises:
+        ValueError: the file is empty, not JSON, not an object, or holds keys or values that are
+            not those of a training config; the message names the file and what is wrong, and
+            nothing is deleted.
+    """
+    from plnet_plugin.baseline.checkpoint import stored_config
+    from plnet_plugin.baseline.config import TrainConfig
+
+    advice = f"fix it, or delete {path.parent} to train that run afresh"
+    try:
+        values = json.loads(path.read_text())
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"{path} is not readable JSON ({' '.join(str(exc).split())}); {advice}") from None
+    if not isinstance(values, dict):
+        raise ValueError(f"{path} must hold a JSON object, got {type(values).__name__}; {advice}")
+    try:
+        TrainConfig.from_dict({k: v for k, v in values.items() if k not in DISPLAY_FIELDS})
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: {exc}; {advice}") from None
+    return stored_config(values)
 
 
 def test_dataset(data: Path, budget):
