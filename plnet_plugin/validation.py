@@ -115,3 +115,29 @@ def check_intrinsics(K, name: str = "K") -> torch.Tensor:
     if not K.is_floating_point():
         raise ValueError(f"{name} must be a floating-point tensor, got dtype {K.dtype}")
     return K
+
+
+def read_numbers(path, what: str) -> np.ndarray:
+    """The whitespace-separated numbers of a text file, float64 (1-D).
+
+    Raises:
+        ValueError: a token is not a number, or the file is not text; the message names ``what``
+            and the file.
+    """
+    try:
+        tokens = open(path, encoding="utf-8").read().split()
+    except UnicodeDecodeError:
+        raise ValueError(f"{what} {path} is not a text file") from None
+    try:
+        return np.array(tokens, dtype=np.float64)
+    except ValueError:
+        bad = next(t for t in tokens if not _is_number(t))
+        raise ValueError(f"{what} {path}: expected numbers, got {bad!r}") from None
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True

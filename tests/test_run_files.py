@@ -123,3 +123,43 @@ def test_a_checkpoint_config_of_the_wrong_type_is_refused_on_resume(tmp_path, ca
     status, err = run(["train", "--out", str(tmp_path / "run"), "--resume"], capsys)
     assert_one_line_error(status, err, "train", "has an invalid config")
     assert torch.load(tmp_path / "run" / "checkpoints" / "last.pt", weights_only=True)["step"] == 1
+
+
+@pytest.mark.parametrize(("text", "needle"), [("", "got 0 numbers"), ("100 100 31.5", "got 3 numbers"),
+                                               ("fx 100 31.5 31.5", "expected numbers, got 'fx'")])
+def test_a_bad_intrinsics_file_names_itself(text, needle, tmp_path):
+    from plnet_plugin.data.sequence import read_intrinsics
+
+    (tmp_path / "intrinsics.txt").write_text(text)
+    with pytest.raises(ValueError, match=rf"intrinsics file {tmp_path / 'intrinsics.txt'}.*{needle}"):
+        read_intrinsics(tmp_path / "intrinsics.txt")
+
+
+@pytest.mark.parametrize(("text", "needle"), [("", "got lengths"), ("1 0 0 0 0 1 0 0 0 0 1\n", "got lengths"),
+                                               ("1 0 0 0 0 1 0 0 0 0 1 x\n", "expected numbers, got 'x'")])
+def test_a_bad_poses_file_names_itself(text, needle, tmp_path):
+    from plnet_plugin.data.sequence import read_poses
+
+    (tmp_path / "poses.txt").write_text(text)
+    with pytest.raises(ValueError, match=rf"poses file {tmp_path / 'poses.txt'}.*{needle}"):
+        read_poses(tmp_path / "poses.txt")
+
+
+@pytest.mark.parametrize(("text", "needle"), [("", "lists no targets"), ("scene_a\n", "expected 'scene frame'"),
+                                               ("scene_a x\n", "expected 'scene frame'")])
+def test_a_bad_split_file_names_itself(text, needle, tmp_path):
+    from plnet_plugin.data.nyu_train import read_split_file
+
+    (tmp_path / "train.txt").write_text(text)
+    with pytest.raises(ValueError, match=rf"split file {tmp_path / 'train.txt'}.*{needle}"):
+        read_split_file(tmp_path / "train.txt")
+
+
+@pytest.mark.parametrize("text", ["", '{"segments": [{"p2d": [1, 2]', "[1, 2]", '{"lines": []}',
+                                  '{"segments": [{"p2d": "x"}]}'])
+def test_a_bad_line_file_names_itself(text, tmp_path):
+    from plnet_plugin.data.sequence import SyntheticIndoor
+
+    (tmp_path / "lines.json").write_text(text)
+    with pytest.raises(ValueError, match=rf"line file {tmp_path / 'lines.json'} must hold"):
+        SyntheticIndoor._read_lines((tmp_path / "lines.json",), 0, None)

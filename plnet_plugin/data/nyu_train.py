@@ -51,6 +51,8 @@ def read_split_file(path: str | Path) -> dict[str, np.ndarray]:
         if len(fields) < 2 or not fields[1].lstrip("-").isdigit():
             raise ValueError(f"split file {path}, line {number}: expected 'scene frame', got {line!r}")
         targets.setdefault(fields[0], []).append(int(fields[1]))
+    if not targets:
+        raise ValueError(f"split file {path} lists no targets ('scene frame' lines)")
     return {scene: np.array(sorted(set(f)), dtype=np.int64) for scene, f in targets.items()}
 
 

@@ -32,6 +32,7 @@ from torch.utils.data import Dataset
 
 from plnet_plugin.data.images import read_png16, read_rgb, uint8_to_image
 from plnet_plugin.geometry import scale_intrinsics
+from plnet_plugin.validation import read_numbers
 
 __all__ = ["SCANNET_DEPTH_RANGE", "SCANNET_INTRINSICS", "SCANNET_SIZE", "ScanNetDepthTest", "ScanNetPoseTest"]
 
@@ -120,7 +121,7 @@ class ScanNetDepthTest(Dataset):
 
 
 def _read_matrix(path: Path) -> np.ndarray:
-    values = np.array(path.read_text().split(), dtype=np.float64)
+    values = read_numbers(path, "matrix file")
     if values.size == 16:
         return values.reshape(4, 4)
     if values.size == 9:

@@ -52,6 +52,7 @@ from plnet_plugin.data.augment import AugmentConfig, SampleAugmentation, augment
 from plnet_plugin.data.images import read_png16, read_rgb, uint8_to_image
 from plnet_plugin.data.options import ClipOptions, frame_offsets
 from plnet_plugin.geometry import scale_intrinsics
+from plnet_plugin.validation import read_numbers
 
 __all__ = [
     "ClipOptions",
@@ -130,7 +131,7 @@ def read_intrinsics(path: str | Path) -> tuple[np.ndarray, tuple[int, int] | Non
         ``(K, size)``: K (3, 3) float64 and the (height, width) it refers to, or ``None`` when
         the file gives no size (then K is taken at the frames' own size).
     """
-    values = np.array(Path(path).read_text().split(), dtype=np.float64)
+    values = read_numbers(path, "intrinsics file")
     if values.size == 9:
         K = values.reshape(3, 3)
         if not np.allclose(K[2], [0.0, 0.0, 1.0]) or K[1, 0] != 0.0:
@@ -157,9 +158,12 @@ def read_poses(path: str | Path) -> np.ndarray:
     if not rows or any(len(r) not in (12, 16) for r in rows):
         lengths = sorted({len(r) for r in rows})
         raise ValueError(f"poses file {path}: every line must hold 12 or 16 numbers, got lengths {lengths}")
+    values = read_numbers(path, "poses file")
     poses = np.tile(np.eye(4), (len(rows), 1, 1))
+    start = 0
     for pose, row in zip(poses, rows):
-        pose[: len(row) // 4] = np.array(row, dtype=np.float64).reshape(-1, 4)
+        pose[: len(row) // 4] = values[start : start + len(row)].reshape(-1, 4)
+        start += len(row)
     return poses
 
 
@@ -375,9 +379,13 @@ class FrameSequenceDataset(Dataset):
     @staticmethod
     def _read_lines(paths: tuple[Path | None, ...] | None, position: int, geometry: _CropResize) -> dict:
         path = None if paths is None else paths[position]
-        segments = json.loads(path.read_text())["segments"] if path is not None else []
-        p2d = np.array([s["p2d"] for s in segments], dtype=np.float64).reshape(-1, 2, 2)
-        p3d = np.array([s["p3d"] for s in segments], dtype=np.float64).reshape(-1, 2, 3)
+        try:
+            segments = json.loads(path.read_text())["segments"] if path is not None else []
+            p2d = np.array([s["p2d"] for s in segments], dtype=np.float64).reshape(-1, 2, 2)
+            p3d = np.array([s["p3d"] for s in segments], dtype=np.float64).reshape(-1, 2, 3)
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"line file {path} must hold {{'segments': [{{'p2d', 'p3d'}}, ...]}} "
+                             f"({type(exc).__name__}: {exc})") from None
         return {
             "p2d": torch.from_numpy(geometry.points(p2d)).float(),
             "p3d": torch.from_numpy(p3d).float(),
