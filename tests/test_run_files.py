@@ -35,6 +35,19 @@ def test_a_bad_done_json_is_one_line_naming_it_and_the_finished_run_stays(case, 
     assert (folder / "model.pt").read_bytes() == b"weights" and (folder / "done.json").read_text() == BAD_JSON[case]
 
 
+def test_a_bad_done_json_beside_readable_weights_is_written_again_from_them(tmp_path, monkeypatch, capsys):
+    from plnet_plugin.baseline.checkpoint import save_checkpoint
+
+    monkeypatch.setattr("plnet_plugin.baseline.trainer.Trainer", None)
+    config = ablation.row_config("l", 0, AblationBudget(steps=7), tmp_path, tmp_path / "l", progress=False)
+    weights = save_checkpoint({"step": 7, "config": config.to_dict(), "model": {}}, tmp_path / "l" / "model.pt")
+    for text in BAD_JSON.values():
+        (tmp_path / "l" / "done.json").write_text(text)
+        assert runs.train_run(config) == weights                         # reused, not retrained
+        assert runs.read_done(tmp_path / "l" / "done.json") == runs.run_identity(config)
+    assert "written again from the config in" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("case", ["truncated", "wrong type", "wrong keys"])
 def test_a_bad_config_yaml_of_an_interrupted_run_is_one_line_and_keeps_its_checkpoint(case, tmp_path, monkeypatch):
     monkeypatch.setattr("plnet_plugin.baseline.trainer.Trainer", None)

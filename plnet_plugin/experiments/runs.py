@@ -1,11 +1,13 @@
 """One experiment run: its data, its training config, the run cache, and its evaluation.
 
 A finished run's folder holds ``model.pt`` (the depth network's weights and config, no optimiser
-state) and ``done.json``, the config it was trained with (less :data:`DISPLAY_FIELDS`).
+state) and ``done.json``, the config it was trained with (less :data:`DISPLAY_FIELDS`), written
+atomically; an unreadable ``done.json`` is written again from ``model.pt``'s config.
 :func:`train_run` keeps a finished run whose ``done.json`` equals the config asked for (``epochs``
 aside when ``max_steps`` sets the run's length), resumes an interrupted one of the same config and trains anything else afresh, so an interrupted
 experiment continues where it stopped and several processes can share one ``--work`` folder
-(each with other ``--rows`` or ``--seeds``), the last one evaluating everything.
+(each with other ``--rows`` or ``--seeds``), the last one evaluating everything; they render the
+data one at a time (:func:`prepare_data` holds :func:`folder_lock`).
 
 The budget arguments are an :class:`~plnet_plugin.experiments.budget.AblationBudget` or a
 :class:`~plnet_plugin.experiments.budget.DemoBudget`.
@@ -114,7 +116,7 @@ def train_run(config) -> Path:
     weights, done, last = out / "model.pt", out / "done.json", out / "checkpoints" / "last.pt"
     identity = run_identity(config)
     wanted = _computed(identity)
-    stored = _computed(read_done(done)) if done.is_file() else None
+    stored = _computed(finished_identity(out)) if done.is_file() else None
     if stored == wanted and weights.is_file():
         print(f"{out}: finished run of the same config, reused", file=sys.stderr)
         return weights
@@ -136,6 +138,31 @@ def train_run(config) -> Path:
     shutil.rmtree(out / "checkpoints")
     write_text_atomically(done, json.dumps(identity, indent=1) + "\n")
     return weights
+
+
+def finished_identity(out: Path) -> dict:
+    """The run identity of the finished run in ``out``: its ``done.json`` (:func:`read_done`), or,
+    when that file cannot be read, the config stored in its ``model.pt``, from which ``done.json``
+    is written again (said in one line on stderr).
+
+    Raises:
+        ValueError: neither file can be read (naming ``done.json`` and what is wrong with it).
+    """
+    from plnet_plugin.baseline.checkpoint import CheckpointError, load_checkpoint, write_text_atomically
+    from plnet_plugin.baseline.config import TrainConfig
+
+    done = out / "done.json"
+    try:
+        return read_done(done)
+    except ValueError as exc:
+        try:
+            config = load_checkpoint(out / "model.pt", required=("config",))["config"]
+            identity = run_identity(TrainConfig.from_dict(config))
+        except (CheckpointError, TypeError, ValueError):
+            raise exc from None
+    write_text_atomically(done, json.dumps(identity, indent=1) + "\n")
+    print(f"{done} could not be read; written again from the config in {out / 'model.pt'}", file=sys.stderr)
+    return read_done(done)
 
 
 def read_done(path: Path) -> dict:
