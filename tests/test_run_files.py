@@ -176,3 +176,12 @@ def test_a_bad_line_file_names_itself(text, tmp_path):
     (tmp_path / "lines.json").write_text(text)
     with pytest.raises(ValueError, match=rf"line file {tmp_path / 'lines.json'} must hold"):
         SyntheticIndoor._read_lines((tmp_path / "lines.json",), 0, None)
+
+
+@pytest.mark.parametrize("text", ["", '{"source": "/da', "[1]", '{"src": "/data"}', '{"source": 3}'])
+def test_a_bad_prior_cache_manifest_names_itself(text, tmp_path):
+    from plnet_plugin.priors.layout import MirroredCache
+
+    (tmp_path / "priors.json").write_text(text)
+    with pytest.raises(ValueError, match=rf"{tmp_path / 'priors.json'}"):
+        MirroredCache.open(tmp_path)

@@ -80,12 +80,20 @@ class MirroredCache:
         """The cache in ``cache_dir``, from its ``priors.json``.
 
         Raises:
-            ValueError: ``cache_dir`` has no ``priors.json`` (it was not written by ``plnet priors --out``).
+            ValueError: ``cache_dir`` has no ``priors.json`` (it was not written by ``plnet priors --out``),
+                or one that is not a JSON object naming its ``source`` folder.
         """
         manifest = Path(cache_dir) / MANIFEST
         if not manifest.is_file():
             raise ValueError(f"prior cache dir {str(cache_dir)!r} has no {MANIFEST}: write it with plnet priors SRC --out DIR")
-        return cls(Path(json.loads(manifest.read_text())["source"]), Path(cache_dir))
+        try:
+            source = json.loads(manifest.read_text())["source"]
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{manifest} must be a JSON object with the cached folder as 'source' "
+                             f"({type(exc).__name__}: {exc}); write it again with plnet priors SRC --out DIR") from None
+        if not isinstance(source, str):
+            raise ValueError(f"{manifest}: 'source' must be a folder path, got {source!r}")
+        return cls(Path(source), Path(cache_dir))
 
     def paths(self, image_path) -> tuple[Path, Path]:
         """:func:`prior_cache_paths` mirrored into :attr:`root` for an image under :attr:`source`,
