@@ -25,6 +25,7 @@ MODULES = [
     "plnet_plugin.metrics.pose",
     "plnet_plugin.evaluation.predict",
     "plnet_plugin.baseline.sampler",
+    "plnet_plugin.baseline.resume",
     "plnet_plugin.adapters.monodepth2.decoder",
     "plnet_plugin.evaluation.figures",
     "plnet_plugin.data.images",

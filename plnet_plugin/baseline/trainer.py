@@ -86,7 +86,10 @@ class Trainer:
             ``docs/architecture.md``; default :func:`~plnet_plugin.baseline.dataset.build_dataset`
             from ``config.dataset``.
         plugins: extra plugin objects or module names (besides ``config.plugins``).
-        resume: checkpoint to continue from (``"last"``: ``<out>/checkpoints/last.pt``).
+        resume: checkpoint to continue from (``"last"``: ``<out>/checkpoints/last.pt``); ``config``
+            must equal the settings stored in it but for
+            :data:`~plnet_plugin.baseline.resume.RESUMABLE_FIELDS`, else
+            :class:`~plnet_plugin.baseline.checkpoint.CheckpointError` before anything is built.
         overwrite: start afresh in a run folder that holds a run, deleting its files first
             (:func:`~plnet_plugin.baseline.run_folder.clear_run_folder`); without it or ``resume``
             such a folder raises :class:`~plnet_plugin.baseline.run_folder.RunExistsError` before
