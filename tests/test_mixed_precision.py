@@ -36,9 +36,9 @@ def test_planar_head_geometry_is_float32_and_finite_where_the_disparity_is_clipp
     features = torch.randn(1, 8, 12, 16).to(dtype)
     rays = pp.pixel_rays(torch.tensor([[[20.0, 0, 8], [0, 20.0, 6], [0, 0, 1]]]), 12, 16)
     out = head(features, rays.to(dtype))
-    coeff, disp = pp.coefficients_to_disparity(out["raw"].float(), rays.to(dtype).float(), modulation=False)
+    coeff, disp = pp.coefficients_to_disparity(out["raw"], rays.to(dtype).float(), modulation=False)
     assert (disp == 0).any() and (disp > 0).any()                  # ReLU(c~ . p) clips somewhere
-    for name in ("coeff", "normal", "disp", "depth"):
+    for name in ("raw", "coeff", "normal", "disp", "depth"):
         assert out[name].dtype == torch.float32, name
     assert torch.isfinite(out["depth"]).all()
     torch.testing.assert_close(out["disp"], disp, rtol=0, atol=0)
