@@ -46,16 +46,16 @@ def test_resume_keeps_the_stored_settings_and_takes_only_the_step_budget(video, 
     assert [json.loads(line)["step"] for line in (out / "metrics.jsonl").read_text().splitlines()] == [1, 2, 3]
 
 
-def test_a_changed_setting_is_refused_in_one_line_naming_both_values_before_anything_is_written(video, tmp_path,
-                                                                                                 capsys):
+def test_a_changed_setting_is_refused_in_one_line_naming_both_values_before_anything_is_written(
+        video, tmp_path, capsys):
     out = tmp_path / "run"
     status, err = run(["train", *common(video, out), "--steps", "1", "--lr", "3e-4"], capsys)
     assert status == 0, err
     before = files_of(out)
     status, err = run(["train", "--out", str(out), "--resume", "--steps", "4", "--lr", "1e-3", "--batch-size", "3",
                        "--log-every", "2", "--num-workers", "0", "--device", "cpu"], capsys)
-    assert_one_line_error(status, err, "train", "lr: checkpoint 0.0003 vs run 0.001", "batch_size: checkpoint 2 vs run 3",
-                          "--init")
+    assert_one_line_error(status, err, "train", "lr: checkpoint 0.0003 vs run 0.001",
+                          "batch_size: checkpoint 2 vs run 3", "--init")
     assert "log_every" not in err.split("differ from it:")[1].split(";")[0]
     assert files_of(out) == before
     (tmp_path / "other.yaml").write_text("w_smooth: 0.5\n")          # a config file's keys count as given

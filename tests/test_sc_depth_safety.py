@@ -42,7 +42,7 @@ def test_shims_undo_and_leave_classes_defined_before_them_alone():
         with scd.compat_shims() as applied:
             assert set(applied) == set(shims.SHIMS)
             after = old_style_module()
-            assert after.validation_epoch_end is None and after.on_validation_epoch_end is not pl.LightningModule.on_validation_epoch_end
+            assert after.validation_epoch_end is None and "on_validation_epoch_end" in vars(after)
             assert callable(before.__dict__["validation_epoch_end"])       # defined before: untouched
             assert hasattr(resnet, "model_urls") and saving.pl_load is not original
         assert not hasattr(resnet, "model_urls") and not hasattr(csv_logs._ExperimentWriter, "add_images")
@@ -73,7 +73,8 @@ def test_a_lightning_resume_with_other_prior_settings_is_refused_naming_both_val
     with pytest.raises(ValueError, match=r"other settings: warmup: checkpoint 0 vs this run 5"):
         trainer(tmp_path, max_steps=2).fit(other, module(data), ckpt_path=tmp_path / "last.ckpt")
     same = trainer(tmp_path, max_steps=2)
-    same.fit(scd.with_priors(systems.SC_Depth, warmup=0, seed=3)(opts()), module(data), ckpt_path=tmp_path / "last.ckpt")
+    resumed = scd.with_priors(systems.SC_Depth, warmup=0, seed=3)(opts())
+    same.fit(resumed, module(data), ckpt_path=tmp_path / "last.ckpt")
     assert same.global_step == 2
     loaded = scd.with_priors(systems.SC_Depth, warmup=5).load_from_checkpoint(tmp_path / "last.ckpt")   # to predict
     assert loaded.plnet_priors.warmup_steps == 5

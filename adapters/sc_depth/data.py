@@ -206,7 +206,7 @@ class DataModule(pl.LightningDataModule):
             prepare=self._prepare(), seed=self.seed,
         )
         cls = entry.reader()
-        validation = dataclasses.replace(options, prepare=None)   # validation batches use neither labels nor pseudo depth
+        validation = dataclasses.replace(options, prepare=None)   # validation uses neither labels nor pseudo depth
         return (cls(self.data, train_split, options=options, augment=self.augment),
                 cls(self.data, val_split, options=validation))
 

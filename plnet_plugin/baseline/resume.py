@@ -82,11 +82,11 @@ def check_resume(path: str | Path, stored: dict[str, Any], config) -> None:
     fields = [name for name in TrainConfig.__dataclass_fields__ if name not in RESUMABLE_FIELDS]
     diff = config_differences(stored, config, fields)
     if diff:
+        differences = ", ".join(f"{k}: checkpoint {a!r} vs run {b!r}" for k, (a, b) in diff.items())
         raise CheckpointError(
             f"checkpoint {str(path)!r} is incompatible with this run: --resume continues the run as it was set up, "
-            "and these settings differ from it: " + ", ".join(f"{k}: checkpoint {a!r} vs run {b!r}" for k, (a, b) in diff.items())
-            + f"; a resume may change only {resumable_flags()}; to train on with other settings, start a new run "
-            f"from its weights: --init {path} --out NEW_FOLDER"
+            f"and these settings differ from it: {differences}; a resume may change only {resumable_flags()}; to "
+            f"train on with other settings, start a new run from its weights: --init {path} --out NEW_FOLDER"
         )
 
 
