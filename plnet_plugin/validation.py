@@ -131,11 +131,12 @@ def read_numbers(path, what: str) -> np.ndarray:
     try:
         return np.array(tokens, dtype=np.float64)
     except ValueError:
-        bad = next(t for t in tokens if not _is_number(t))
+        bad = next(t for t in tokens if not is_number(t))
         raise ValueError(f"{what} {path}: expected numbers, got {bad!r}") from None
 
 
-def _is_number(token: str) -> bool:
+def is_number(token: str) -> bool:
+    """Whether ``float(token)`` reads the string."""
     try:
         float(token)
     except ValueError:

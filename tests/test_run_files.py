@@ -185,3 +185,11 @@ def test_a_bad_prior_cache_manifest_names_itself(text, tmp_path):
     (tmp_path / "priors.json").write_text(text)
     with pytest.raises(ValueError, match=rf"{tmp_path / 'priors.json'}"):
         MirroredCache.open(tmp_path)
+
+
+def test_a_config_file_takes_yaml_exponents_and_lists_as_numbers(tmp_path):
+    from plnet_plugin.baseline.config import TrainConfig
+
+    (tmp_path / "run.yaml").write_text("lr: 3e-4\nw_pc: 2\nscales: [0, 1]\n")    # YAML reads 3e-4 as a string
+    config = TrainConfig.from_file(tmp_path / "run.yaml")
+    assert (config.lr, config.w_pc, config.scales) == (3e-4, 2.0, [0, 1]) and isinstance(config.w_pc, float)

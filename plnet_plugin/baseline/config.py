@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from plnet_plugin.data.registry import TRAINING_READERS
+from plnet_plugin.validation import is_number
 from plnet_plugin.head import PARAMETERISATIONS as PLANAR_PARAMS
 
 METHODS = ("baseline", "plnet")
@@ -298,16 +299,19 @@ class TrainConfig:
 
 
 def _typed(name: str, value: Any, hint: Any) -> Any:
-    """``value`` checked against the field's type hint (an int is taken for a float, as a float)."""
+    """``value`` checked against the field's type hint. An int or a numeric string (YAML reads
+    ``3e-4`` as one) is taken for a float, as a float; a tuple for a list, as a list."""
     options = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
     if value is None and type(None) in options:
         return value
     for option in (o for o in options if o is not type(None)):
         if typing.get_origin(option) is list:
             item = typing.get_args(option)[0]
-            if isinstance(value, list) and all(isinstance(v, item) and not isinstance(v, bool) for v in value):
-                return value
+            if isinstance(value, (list, tuple)) and all(isinstance(v, item) and not isinstance(v, bool) for v in value):
+                return list(value)
         elif option is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        elif option is float and isinstance(value, str) and is_number(value):
             return float(value)
         elif isinstance(value, option) and (option is bool or not isinstance(value, bool)):
             return value
