@@ -147,7 +147,10 @@ def with_priors(
         The subclass, named ``<cls.__name__>WithPriors``. Build it as the original
         (``system = with_priors(SC_Depth)(hparams)``); load its checkpoints with
         ``with_priors(SC_Depth, method=...).load_from_checkpoint(path)`` and predict with
-        ``system.predict_depth(image, K)``.
+        ``system.predict_depth(image, K)``. ``Trainer.fit(system, ckpt_path=path)`` continues a
+        run only with the settings that wrote ``path`` (:func:`check_resumed_settings`). A
+        ``"priors"`` system pickles (``strategy="ddp_spawn"``); a ``"plnet"`` one refuses, naming
+        ``strategy="ddp"``.
     """
     options = {"method": method, "weights": weights, "warmup": warmup, "mean": mean, "std": std, "seed": seed,
                "num_plane_sets": num_plane_sets, "num_line_sets": num_line_sets, "intrinsics": intrinsics,
