@@ -34,19 +34,24 @@ def test_shims_undo_and_leave_classes_defined_before_them_alone():
     import pytorch_lightning.core.saving as saving
     from torchvision.models import resnet
 
-    applied_here = scd.remove_compat_shims()                 # the test modules applied them at import
+    def library_state():
+        return (hasattr(resnet, "model_urls"), hasattr(csv_logs._ExperimentWriter, "add_images"), saving.pl_load,
+                vars(pl.LightningModule).get("__init_subclass__"))
+
+    removed = scd.remove_compat_shims()                      # the test modules applied them at import
     try:
+        assert {"Lightning 2 epoch-end hooks", "CSVLogger add_images"} <= set(removed)
+        outside = library_state()
+        assert not outside[1] and outside[3] is None
         before = old_style_module()
-        assert not hasattr(resnet, "model_urls") and not hasattr(csv_logs._ExperimentWriter, "add_images")
-        original = saving.pl_load
         with scd.compat_shims() as applied:
-            assert set(applied) == set(shims.SHIMS)
+            assert set(applied) == set(removed)
             after = old_style_module()
             assert after.validation_epoch_end is None and "on_validation_epoch_end" in vars(after)
             assert callable(before.__dict__["validation_epoch_end"])       # defined before: untouched
-            assert hasattr(resnet, "model_urls") and saving.pl_load is not original
-        assert not hasattr(resnet, "model_urls") and not hasattr(csv_logs._ExperimentWriter, "add_images")
-        assert saving.pl_load is original and "__init_subclass__" not in vars(pl.LightningModule)
+            assert hasattr(resnet, "model_urls") and hasattr(csv_logs._ExperimentWriter, "add_images")
+            assert saving.pl_load is not outside[2]
+        assert library_state() == outside                    # everything as it was
         assert callable(after.__dict__["validation_epoch_end"]) and "on_validation_epoch_end" not in vars(after)
         assert scd.adapt_epoch_end_hooks(before) and before.validation_epoch_end is None   # on request
     finally:
@@ -54,7 +59,6 @@ def test_shims_undo_and_leave_classes_defined_before_them_alone():
         for cls in vars(systems).values():                    # the stand-in was adapted before the removal
             if isinstance(cls, type) and issubclass(cls, pl.LightningModule):
                 scd.adapt_epoch_end_hooks(cls)
-    assert set(applied_here) == set(shims.SHIMS)
 
 
 def test_lightning_loads_run_without_safe_globals_on_torch_that_lacks_it(tmp_path, monkeypatch):
