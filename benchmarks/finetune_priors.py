@@ -31,7 +31,7 @@ from pathlib import Path
 
 from plnet_plugin.experiments.ablation import row_config
 from plnet_plugin.experiments.budget import AblationBudget
-from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, format_table, relative_change, result_rows
+from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table, relative_change, result_rows
 from plnet_plugin.experiments.runs import evaluate_checkpoint, prepare_data, train_config, train_run
 
 #: arm -> the Table 3 row it continues as
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{args.steps} steps from its depth weights (fresh pose network), seeds {args.seeds}, L_pc / L_lc "
             f"ramped in over {args.prior_warmup} steps.\n"]
     for protocol in PROTOCOLS:
-        text.append(f"## {protocol} instances\n\n{format_table(rows, protocol, LABELS)}\n")
+        text.append(f"## {protocol} instances\n\n{ablation_table(rows, protocol, LABELS)}\n")
         for arm, change in report["relative_change_vs_control"].items():
             text.append(f"{arm} vs control: " + ", ".join(f"{k} {v:+.1%}" for k, v in change[protocol].items()) + "\n")
     (args.out / f"{args.name}.md").write_text("\n".join(text))

@@ -36,7 +36,7 @@ from plnet_plugin.losses.line import line_consistency
 from plnet_plugin.losses.plane import plane_consistency
 from plnet_plugin.losses.smoothness import planar_smoothness
 from plnet_plugin.sampling import sample_keysets
-from plnet_plugin.validation import batch_labels, check_intrinsics, check_tensor
+from plnet_plugin.validation import as_label_batch, check_intrinsics, check_tensor
 
 
 @dataclass(frozen=True)
@@ -311,9 +311,10 @@ class PLNetPriors(nn.Module):
         """The point sets of a batch: ``{"plane": (idx, valid), "line": (idx, valid)}``.
 
         N_p tetrahedra on ``plane_labels`` and N_l triangles on ``line_labels`` (integer (B, H, W),
-        a map given as None is skipped), drawn with
-        :func:`~plnet_plugin.sampling.sample_keysets` on the labels' device, from ``generator`` or
-        the module's own.
+        a map given as None is skipped), drawn with :func:`~plnet_plugin.sampling.sample_keysets`
+        on the labels' device from ``generator`` (None: the module's own, :meth:`generator`).
+        ``plane_index`` / ``line_index`` are optional :func:`~plnet_plugin.sampling.instance_index`
+        results computed ahead.
         """
         if generator is None:
             device = next((maps.device for maps in (plane_labels, line_labels) if maps is not None), "cpu")
@@ -383,7 +384,7 @@ class PLNetPriors(nn.Module):
         for key in ("plane_labels", "line_labels"):
             value = batch.get(key)
             if value is not None:
-                value = batch_labels(value, size, device, f"batch[{key!r}]").to(device)
+                value = as_label_batch(value, size, device, f"batch[{key!r}]").to(device)
             labels.append(value)
         return labels[0], labels[1]
 

@@ -28,7 +28,7 @@ MODULES = [
     "plnet_plugin.baseline.resume",
     "plnet_plugin.adapters.monodepth2.decoder",
     "plnet_plugin.evaluation.figures",
-    "plnet_plugin.data.images",
+    "plnet_plugin.images",
     "plnet_plugin.data.options",
     "plnet_plugin.data.registry",
     "plnet_plugin.objective",
