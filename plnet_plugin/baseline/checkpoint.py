@@ -38,8 +38,10 @@ ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frame
 
 #: fields a stored config may lack, with the value that rebuilds the run that stored it: a run
 #: whose config has no ``planar_bounds``, ``planar_init_depth`` or ``planar_param`` trained an
-#: unbounded planar head of coefficients from PyTorch's random initialisation
-STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None, "planar_param": "coefficients"}
+#: unbounded planar head of coefficients from PyTorch's random initialisation, and one without
+#: ``init_pose`` took no pose weights of their own
+STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None, "planar_param": "coefficients",
+                   "init_pose": None}
 
 
 def stored_config(values: dict[str, Any]) -> dict[str, Any]:
