@@ -87,7 +87,7 @@ def check_labels(labels, name: str = "labels") -> None:
         raise ValueError(f"{name} must be an integer tensor of instance ids, got dtype {labels.dtype}")
 
 
-def batch_labels(labels, batch: int, device: torch.device, name: str = "labels") -> torch.Tensor:
+def as_label_batch(labels, batch: int, device: torch.device, name: str = "labels") -> torch.Tensor:
     """Label maps as an integer (B, H, W) tensor on ``device``.
 
     Also accepts numpy arrays (what the extractors return) and, for a batch of one image, a single
@@ -147,3 +147,30 @@ def check_intrinsics(K, name: str = "K") -> torch.Tensor:
     if not K.is_floating_point():
         raise ValueError(f"{name} must be a floating-point tensor, got dtype {K.dtype}")
     return K
+
+
+def read_numbers(path, what: str) -> np.ndarray:
+    """The whitespace-separated numbers of a text file, float64 (1-D).
+
+    Raises:
+        ValueError: a token is not a number, or the file is not text; the message names ``what``
+            and the file.
+    """
+    try:
+        tokens = open(path, encoding="utf-8").read().split()
+    except UnicodeDecodeError:
+        raise ValueError(f"{what} {path} is not a text file") from None
+    try:
+        return np.array(tokens, dtype=np.float64)
+    except ValueError:
+        bad = next(t for t in tokens if not is_number(t))
+        raise ValueError(f"{what} {path}: expected numbers, got {bad!r}") from None
+
+
+def is_number(token: str) -> bool:
+    """Whether ``float(token)`` reads the string."""
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True

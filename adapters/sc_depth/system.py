@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import pickle
 import warnings
 from collections.abc import Mapping, Sequence
 from contextlib import contextmanager
@@ -9,10 +11,13 @@ from contextlib import contextmanager
 import torch
 from torch import nn
 
+from plnet_plugin.adapters.sc_depth.shims import NULL_LOGGER, offline_imagenet_weights
 from plnet_plugin.head import IntrinsicsBoundNet, wrap_depth_net
 from plnet_plugin.objective import PLNetPriors, PriorWeights
 
-METHODS = ("priors", "plnet")
+#: ``with_priors(method=)``: "priors" adds L_pc and L_lc on the system's own depth network, "plnet"
+#: also puts a PlanarHead on it and adds L_cos
+PRIOR_METHODS = ("priors", "plnet")
 
 #: sc_depth_pl's DepthDecoder: the last (finest, scale 0) block, whose output feeds ``dispconvs[0]``
 FEATURE_MODULE, FEATURE_CHANNELS = "decoder.upconvs1.4", 16
@@ -69,6 +74,28 @@ def freeze_unused_disparity_convs(depth_net: nn.Module, planar: bool) -> int:
     return len(unused)
 
 
+def _rebuild(cls: type, options: dict):
+    """An empty instance of ``with_priors(cls, **options)``, for unpickling (its state follows)."""
+    system = with_priors(cls, **options)
+    return system.__new__(system)
+
+
+def check_resumed_settings(stored: Mapping | None, settings: Mapping, name: str) -> None:
+    """Raise ValueError when a Lightning run resumed from a checkpoint (``Trainer.fit(ckpt_path=...)``)
+    was built with other :func:`with_priors` settings than the run that wrote it, naming each
+    setting and both values (a checkpoint without stored settings is not checked)."""
+    if stored is None:
+        return
+    diff = {k: (stored.get(k), v) for k, v in settings.items() if stored.get(k) != v}
+    if diff:
+        raise ValueError(
+            f"resuming from a checkpoint of with_priors({name}) with other settings: "
+            + ", ".join(f"{k}: checkpoint {a!r} vs this run {b!r}" for k, (a, b) in diff.items())
+            + "; build the class with the checkpoint's settings, or start a new run from its weights "
+            "(load_from_checkpoint, then Trainer.fit without ckpt_path)"
+        )
+
+
 def with_priors(
     cls: type,
     method: str = "priors",
@@ -122,12 +149,18 @@ def with_priors(
         The subclass, named ``<cls.__name__>WithPriors``. Build it as the original
         (``system = with_priors(SC_Depth)(hparams)``); load its checkpoints with
         ``with_priors(SC_Depth, method=...).load_from_checkpoint(path)`` and predict with
-        ``system.predict_depth(image, K)``.
+        ``system.predict_depth(image, K)``. ``Trainer.fit(system, ckpt_path=path)`` continues a
+        run only with the settings that wrote ``path`` (:func:`check_resumed_settings`). A
+        ``"priors"`` system pickles (``strategy="ddp_spawn"``); a ``"plnet"`` one refuses, naming
+        ``strategy="ddp"``.
     """
+    options = {"method": method, "weights": weights, "warmup": warmup, "mean": mean, "std": std, "seed": seed,
+               "num_plane_sets": num_plane_sets, "num_line_sets": num_line_sets, "intrinsics": intrinsics,
+               "modulation": modulation, "feature_module": feature_module, "in_channels": in_channels}
     if not isinstance(cls, type):
         raise ValueError(f"cls must be a LightningModule class, got {type(cls).__name__}")
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if method not in PRIOR_METHODS:
+        raise ValueError(f"method must be one of {PRIOR_METHODS}, got {method!r}")
     if not isinstance(weights, PriorWeights):
         raise ValueError(f"weights must be a PriorWeights, got {type(weights).__name__}")
     if int(warmup) < 0:
@@ -136,10 +169,15 @@ def with_priors(
         weights = PriorWeights(cos=0.0, pc=weights.pc, lc=weights.lc, ssp=weights.ssp)
     mean_view, std_view = _channel_view(mean, "mean"), _channel_view(std, "std")
     planar = method == "plnet"
+    settings = {"method": method, "weights": dataclasses.asdict(weights), "warmup": int(warmup),
+                "mean": mean_view.flatten().tolist(), "std": std_view.flatten().tolist(), "seed": seed,
+                "num_plane_sets": num_plane_sets, "num_line_sets": num_line_sets, "modulation": modulation,
+                "feature_module": feature_module, "in_channels": in_channels}
 
     class WithPriors(cls):
         def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
+            with offline_imagenet_weights():
+                super().__init__(*args, **kwargs)
             if not isinstance(getattr(self, "depth_net", None), nn.Module):
                 raise ValueError(f"{cls.__name__} has no depth_net module after __init__")
             self.plnet_priors = PLNetPriors(
@@ -149,6 +187,24 @@ def with_priors(
             if planar:
                 wrapped = wrap_depth_net(self.depth_net, {0: feature_module}, in_channels, modulation)
                 self.depth_net = IntrinsicsBoundNet(wrapped, intrinsics=intrinsics)
+
+        def __reduce__(self):
+            """Pickled as ``with_priors(cls, ...)`` and the instance's state, so that a process
+            started by ``strategy="ddp_spawn"`` rebuilds the class. A ``method="plnet"`` system is
+            refused: PlanarHead reads its features through forward hooks, which do not pickle."""
+            if planar:
+                raise pickle.PicklingError(
+                    f"a with_priors({cls.__name__}, method='plnet') system cannot be pickled (PlanarHead reads its "
+                    "features through forward hooks), and strategy='ddp_spawn' pickles it: use strategy='ddp'"
+                )
+            return _rebuild, (cls, options), self.__getstate__()
+
+        @property
+        def logger(self):
+            """The Lightning logger, or a falsy :class:`~plnet_plugin.adapters.sc_depth.shims.NullLogger`
+            on which the checkout's ``self.logger.experiment.add_images`` does nothing."""
+            found = super().logger
+            return NULL_LOGGER if found is None else found
 
         @contextmanager
         def _depth_calls(self, K):
@@ -196,7 +252,8 @@ def with_priors(
 
         def on_save_checkpoint(self, checkpoint: dict) -> None:
             super().on_save_checkpoint(checkpoint)
-            checkpoint[CHECKPOINT_KEY] = {"method": method, "generator": self.plnet_priors.get_rng_state()}
+            checkpoint[CHECKPOINT_KEY] = {"method": method, "settings": settings,
+                                          "generator": self.plnet_priors.get_rng_state()}
 
         def on_load_checkpoint(self, checkpoint: dict) -> None:
             super().on_load_checkpoint(checkpoint)
@@ -210,6 +267,8 @@ def with_priors(
                     f"the checkpoint was written by with_priors(method={saved['method']!r}); "
                     f"load it with with_priors({cls.__name__}, method={saved['method']!r})"
                 )
+            if self._trainer is not None and self.trainer.state.fn == "fit":
+                check_resumed_settings(saved.get("settings"), settings, cls.__name__)
             if saved["generator"] is not None:
                 self.plnet_priors.set_rng_state(saved["generator"])
 

@@ -21,8 +21,9 @@ import os
 import random
 import re
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import torch
@@ -33,12 +34,14 @@ REQUIRED_KEYS = ("step", "epoch", "config", "model", "optimizer", "scheduler", "
 
 #: config fields that change the network or the meaning of its weights; a resume must match them
 ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frames", "modulation", "min_depth", "max_depth",
-                       "planar_bounds", "pose", "pose_translation_scale")
+                       "planar_bounds", "planar_param", "pose", "pose_translation_scale")
 
 #: fields a stored config may lack, with the value that rebuilds the run that stored it: a run
-#: whose config has no ``planar_bounds`` or ``planar_init_depth`` trained an unbounded planar
-#: head from PyTorch's random initialisation
-STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None}
+#: whose config has no ``planar_bounds``, ``planar_init_depth`` or ``planar_param`` trained an
+#: unbounded planar head of coefficients from PyTorch's random initialisation, and one without
+#: ``init_pose`` took no pose weights of their own
+STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None, "planar_param": "coefficients",
+                   "init_pose": None}
 
 
 def stored_config(values: dict[str, Any]) -> dict[str, Any]:
@@ -52,7 +55,8 @@ class CheckpointError(ValueError):
 
 
 def rng_state(generators: dict[str, torch.Generator] | None = None) -> dict[str, torch.Tensor]:
-    """The torch, CUDA, numpy and python RNG states (and those of ``generators``) as tensors."""
+    """The torch, numpy and python RNG states, that of the current CUDA device (once CUDA is in
+    use), and those of ``generators``, as tensors."""
     np_state = np.random.get_state()
     py_version, py_internal, py_gauss = random.getstate()
     state = {
@@ -65,10 +69,17 @@ def rng_state(generators: dict[str, torch.Generator] | None = None) -> dict[str,
         "python_gauss": torch.tensor([float("nan") if py_gauss is None else py_gauss], dtype=torch.float64),
     }
     if torch.cuda.is_available() and torch.cuda.is_initialized():
-        state["cuda"] = torch.stack(torch.cuda.get_rng_state_all())
+        state["cuda"] = torch.cuda.get_rng_state()[None]  # the device this process trains on, as a (1, L) row
     for name, gen in (generators or {}).items():
         state[f"generator/{name}"] = gen.get_state()
     return state
+
+
+def cuda_rng_row(rows: torch.Tensor, device: int) -> torch.Tensor:
+    """The stored CUDA RNG state to restore on CUDA device ``device``: the one row
+    :func:`rng_state` stores (the writer's own device), or, of a checkpoint that stored one row per
+    visible device, that device's row (the first when the writer saw fewer devices)."""
+    return rows[0] if len(rows) == 1 or device >= len(rows) else rows[device]
 
 
 def set_rng_state(state: dict[str, torch.Tensor], generators: dict[str, torch.Generator] | None = None) -> None:
@@ -81,25 +92,23 @@ def set_rng_state(state: dict[str, torch.Tensor], generators: dict[str, torch.Ge
     random.setstate((int(state["python_version"]), tuple(int(v) for v in state["python"].tolist()),
                      None if np.isnan(gauss) else gauss))
     if "cuda" in state and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(list(state["cuda"].cpu()))
+        torch.cuda.set_rng_state(cuda_rng_row(state["cuda"], torch.cuda.current_device()).cpu())
     for name, gen in (generators or {}).items():
         key = f"generator/{name}"
         if key in state:
             gen.set_state(state[key].cpu())
 
 
-def save_checkpoint(payload: dict[str, Any], path: str | Path) -> Path:
-    """Write ``payload`` atomically: a temporary file in the same folder, fsync, then rename.
-
-    A reader (or a run killed at any moment) sees either the previous complete file or the new
-    complete file, never a partial one.
-    """
+def write_atomically(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
+    """Call ``write(file)`` on a temporary file in ``path``'s folder, fsync it, then rename it to
+    ``path``: a reader (or a process killed at any moment) sees either the previous complete file
+    or the new complete file, never a partial one. Parent folders are created."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -112,6 +121,18 @@ def save_checkpoint(payload: dict[str, Any], path: str | Path) -> Path:
     finally:
         os.close(dir_fd)
     return path
+
+
+def write_text_atomically(path: str | Path, text: str) -> Path:
+    """:func:`write_atomically` of UTF-8 ``text``."""
+    return write_atomically(path, lambda fh: fh.write(text.encode()))
+
+
+def save_checkpoint(payload: dict[str, Any], path: str | Path) -> Path:
+    """Write ``payload`` atomically (:func:`write_atomically`): a reader, or a run killed at any
+    moment, sees either the previous complete file or the new complete file, never a partial one.
+    """
+    return write_atomically(path, lambda fh: torch.save(payload, fh))
 
 
 def load_failure(exc: Exception) -> str:
@@ -132,13 +153,15 @@ def load_failure(exc: Exception) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", required: tuple[str, ...] = ()) -> dict:
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", required: tuple[str, ...] = (),
+                    mmap: bool = False) -> dict:
     """``torch.load(path, weights_only=True)`` with clear errors.
 
     Args:
         path: checkpoint file.
         map_location: where tensors go (default CPU).
         required: keys the checkpoint must contain.
+        mmap: map the tensors' storage from the file instead of reading it (for the plain values).
 
     Raises:
         CheckpointError: missing file, unreadable/corrupt file, not a dict, or missing keys.
@@ -149,7 +172,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", 
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} not found")
     try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+        ckpt = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap)
     except Exception as exc:
         raise CheckpointError(
             f"checkpoint {str(path)!r} is corrupt or not a plnet_plugin checkpoint ({load_failure(exc)})"
@@ -173,12 +196,17 @@ def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], what: st
         ) from exc
 
 
+def config_differences(stored: dict, config, fields) -> dict[str, tuple[Any, Any]]:
+    """``{field: (stored value, config's value)}`` of the ``fields`` in which a stored config
+    (:func:`stored_config` fills the fields it lacks) and ``config`` differ."""
+    stored = stored_config(stored)
+    return {k: (stored.get(k), getattr(config, k)) for k in fields if stored.get(k) != getattr(config, k)}
+
+
 def check_compatible(path: str | Path, stored: dict, config, ignore: tuple[str, ...] = ()) -> None:
     """Raise :class:`CheckpointError` when the stored config's :data:`ARCHITECTURE_FIELDS` (but
     ``ignore``) differ from those of ``config``, the run the checkpoint is loaded into."""
-    stored = stored_config(stored)
-    diff = {k: (stored.get(k), getattr(config, k)) for k in ARCHITECTURE_FIELDS
-            if k not in ignore and stored.get(k) != getattr(config, k)}
+    diff = config_differences(stored, config, [k for k in ARCHITECTURE_FIELDS if k not in ignore])
     if diff:
         raise CheckpointError(
             f"checkpoint {str(path)!r} is incompatible with this run: "

@@ -18,12 +18,15 @@ Example:
 import argparse
 import dataclasses
 import json
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from plnet_plugin.data.registry import TRAINING_READERS
+from plnet_plugin.validation import is_number
+from plnet_plugin.head import PARAMETERISATIONS as PLANAR_PARAMS
 
 METHODS = ("baseline", "plnet")
 #: training dataset names (:data:`plnet_plugin.data.registry.TRAINING_READERS`)
@@ -51,10 +54,9 @@ DATASET_PRESETS: dict[str, dict[str, Any]] = {
             "normalise_depth": False, "pose_translation_scale": 0.01, "pose_refine": 0, "prior_warmup": 0},
     "folder": {"height": 288, "width": 384, "batch_size": 12, "epochs": 20, "lr_decay_epochs": [15], "frame_step": 1,
                "normalise_depth": False, "pose_translation_scale": 0.01, "pose_refine": 0, "prior_warmup": 0},
-    # from scratch on 2 CPU cores: 96x128, the walking camera at k = 5 (about 4 px of flow, nearly
-    # all of it translation), a pose path whose scale cannot lag the depth's, the pose network's
-    # motion refined by direct alignment, and a warm-up of L_pc / L_lc over the first half of
-    # 1200 steps (docs/self_supervised.md)
+    # from scratch on a CPU: 96x128, the walking camera at k = 5, a pose path whose scale cannot lag
+    # the depth's, the pose network's motion refined by direct alignment, and a warm-up of L_pc /
+    # L_lc over the first half of 1200 steps (why: docs/self_supervised.md)
     "synthetic": {"height": 96, "width": 128, "batch_size": 4, "epochs": 6, "max_steps": 1200, "lr_decay_epochs": [],
                   "frame_step": 5, "normalise_depth": True, "pose_translation_scale": 0.1, "pose_refine": 5,
                   "prior_warmup": 600},
@@ -95,6 +97,10 @@ class TrainConfig:
     planar_init_depth: float | None = _opt(None, "planar head: start every pixel on the fronto-parallel plane at this "
                                                  "depth in metres (zero weights) instead of PyTorch's random init "
                                                  "(none: random, the reference code)")
+    planar_param: str = _opt("coefficients", "planar head: what its three channels predict: the plane coefficients "
+                                             "c~ (Eq. 6 and 8, the paper) or a sigmoid inverse depth in [1/max_depth, "
+                                             "1/min_depth] and the plane's two slopes (c . p = that inverse depth)",
+                             PLANAR_PARAMS)
     pose: str = _opt("net", "camera motion for view synthesis: the pose network, or the data's ground-truth "
                             "poses (synthetic data; a control that isolates the depth terms, metric depth)",
                      POSE_SOURCES)
@@ -131,8 +137,12 @@ class TrainConfig:
     lr_decay_epochs: list[int] | None = _opt(None, "epochs after which lr is multiplied by lr_gamma", nargs="+")
     lr_gamma: float = _opt(0.1, "lr decay factor")
     max_steps: int | None = _opt(None, "stop after this many steps (overrides epochs)", flag=("--steps", "--max-steps"))
-    init: str | None = _opt(None, "start from the weights of this checkpoint with a fresh optimiser and schedule "
-                                  "(e.g. 5-frame fine-tuning from a 3-frame run)")
+    init: str | None = _opt(None, "fine-tune: start from these weights with a fresh optimiser and schedule: a "
+                                  "checkpoint, a run's model.pt (depth only), a state dict of the depth network or a "
+                                  "Monodepth2 model folder; a disparity head goes into --planar-param disparity "
+                                  "exactly")
+    init_pose: str | None = _opt(None, "with --init: the pose network's weights when the --init file has none (a "
+                                       "checkpoint or a state dict; default: a fresh pose network)")
     seed: int = _opt(0, "seed of every random draw (data order, augmentation, keysets, init)")
     device: str = _opt("auto", "cpu, cuda, cuda:N or auto")
     amp: bool = _opt(False, "mixed precision (CUDA only)")
@@ -204,6 +214,9 @@ class TrainConfig:
             raise ValueError(f"pose_translation_scale must be > 0, got {self.pose_translation_scale}")
         if self.planar_init_depth is not None and not self.planar_init_depth > 0:
             raise ValueError(f"planar_init_depth must be > 0 metres, got {self.planar_init_depth}")
+        if self.planar_param == "disparity" and (self.planar_init_depth is not None or self.planar_bounds):
+            raise ValueError("planar_param='disparity' is bounded by min_depth/max_depth and starts from its own "
+                             "init: it takes neither planar_init_depth nor planar_bounds")
         if self.pose_refine is not None and self.pose_refine < 0:
             raise ValueError(f"pose_refine must be >= 0, got {self.pose_refine}")
         if self.keep_checkpoints is not None and self.keep_checkpoints < 0:
@@ -219,34 +232,59 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "TrainConfig":
-        """Build from a dict; unknown keys raise ValueError (hyphens are accepted for underscores)."""
-        names = {f.name for f in dataclasses.fields(cls)}
+        """Build from a dict; unknown keys and values of the wrong type raise ValueError (hyphens
+        are accepted for underscores; integers are accepted for numbers)."""
+        hints = typing.get_type_hints(cls)
         clean = {str(k).replace("-", "_"): v for k, v in values.items()}
-        unknown = sorted(set(clean) - names)
+        unknown = sorted(set(clean) - set(hints))
         if unknown:
-            raise ValueError(f"unknown config keys {unknown}; valid keys: {sorted(names)}")
-        return cls(**clean)
+            raise ValueError(f"unknown config keys {unknown}; valid keys: {sorted(hints)}")
+        return cls(**{k: _typed(k, v, hints[k]) for k, v in clean.items()})
 
-    @classmethod
-    def from_file(cls, path: str | Path) -> "TrainConfig":
-        """Read a ``.yaml``/``.yml`` or ``.json`` file holding a mapping of field names."""
+    @staticmethod
+    def read_file(path: str | Path) -> dict[str, Any]:
+        """The mapping of field names in a ``.yaml``/``.yml`` or ``.json`` file, checked by
+        :meth:`from_dict`.
+
+        Raises:
+            FileNotFoundError: no such file.
+            ValueError: a folder, another suffix, unreadable text, a syntax error, not a mapping,
+                an unknown key or a value of the wrong type; the message names the file.
+        """
         path = Path(path)
         if path.is_dir():
             raise ValueError(f"config file {str(path)!r} is a folder, expected a .yaml or .json file")
         if not path.is_file():
             raise FileNotFoundError(f"config file {str(path)!r} not found")
-        text = path.read_text()
-        if path.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-
-            values = yaml.safe_load(text) or {}
-        elif path.suffix.lower() == ".json":
-            values = json.loads(text)
-        else:
+        suffix = path.suffix.lower()
+        if suffix not in (".yaml", ".yml", ".json"):
             raise ValueError(f"config file must end in .yaml, .yml or .json, got {str(path)!r}")
+        import yaml
+
+        try:
+            text = path.read_text()
+            values = json.loads(text) if suffix == ".json" else yaml.safe_load(text)
+        except (ValueError, yaml.YAMLError) as exc:
+            mark = getattr(exc, "problem_mark", None)
+            reason = (f"{exc.problem} at line {mark.line + 1}, column {mark.column + 1}"
+                      if mark is not None and getattr(exc, "problem", None) else " ".join(str(exc).split()))
+            raise ValueError(f"config file {str(path)!r} is not valid {'JSON' if suffix == '.json' else 'YAML'}: "
+                             f"{reason}") from None
+        if values is None:
+            values = {}
         if not isinstance(values, dict):
             raise ValueError(f"config file {str(path)!r} must hold a mapping, got {type(values).__name__}")
-        return cls.from_dict(values)
+        try:
+            config = TrainConfig.from_dict(values)
+        except ValueError as exc:
+            raise ValueError(f"config file {str(path)!r}: {exc}") from None
+        return {name: getattr(config, name) for name in (str(k).replace("-", "_") for k in values)}
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> "TrainConfig":
+        """Read a ``.yaml``/``.yml`` or ``.json`` file holding a mapping of field names
+        (:meth:`read_file`); the fields it lacks keep their defaults."""
+        return cls.from_dict(cls.read_file(path))
 
     def save(self, path: str | Path) -> None:
         """Write the config as YAML (``.yaml``/``.yml``) or JSON (otherwise)."""
@@ -257,6 +295,28 @@ class TrainConfig:
             path.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
         else:
             path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+
+
+def _typed(name: str, value: Any, hint: Any) -> Any:
+    """``value`` checked against the field's type hint. An int or a numeric string (YAML reads
+    ``3e-4`` as one) is taken for a float, as a float; a tuple for a list, as a list."""
+    options = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+    if value is None and type(None) in options:
+        return value
+    for option in (o for o in options if o is not type(None)):
+        if typing.get_origin(option) is list:
+            item = typing.get_args(option)[0]
+            if isinstance(value, (list, tuple)) and all(isinstance(v, item) and not isinstance(v, bool) for v in value):
+                return list(value)
+        elif option is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        elif option is float and isinstance(value, str) and is_number(value):
+            return float(value)
+        elif isinstance(value, option) and (option is bool or not isinstance(value, bool)):
+            return value
+    expected = " or ".join("none" if o is type(None) else f"a list of {typing.get_args(o)[0].__name__}"
+                           if typing.get_origin(o) is list else o.__name__ for o in options)
+    raise ValueError(f"{name} must be {expected}, got {value!r}")
 
 
 def _field_type(f: dataclasses.Field) -> type:
@@ -293,11 +353,14 @@ def _shown(value: Any) -> str:
     return str(value)
 
 
-def add_config_arguments(parser: argparse.ArgumentParser) -> None:
-    """One ``--flag`` per :class:`TrainConfig` field; defaults are ``SUPPRESS`` so only the flags
-    given on the command line override the file and the presets (see :func:`config_from_args`).
-    Each help line ends with the field's default, or the preset values that fill it."""
+def add_config_arguments(parser: argparse.ArgumentParser, names: tuple[str, ...] | None = None) -> None:
+    """One ``--flag`` per :class:`TrainConfig` field (of the fields ``names``, when given); defaults
+    are ``SUPPRESS`` so only the flags given on the command line override the file and the presets
+    (see :func:`config_from_args`). Each help line ends with the field's default, or the preset
+    values that fill it."""
     for f in dataclasses.fields(TrainConfig):
+        if names is not None and f.name not in names:
+            continue
         meta = f.metadata
         flags = meta.get("flag") or ("--" + f.name.replace("_", "-"),)
         kind = _field_type(f)
@@ -317,11 +380,14 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(*flags, **kwargs)
 
 
+def given_values(args: argparse.Namespace, config_file: str | Path | None = None) -> dict[str, Any]:
+    """The settings given: the keys of ``config_file``, then the flags present in ``args`` (those
+    of :func:`add_config_arguments` are absent unless typed on the command line)."""
+    values = TrainConfig.read_file(config_file) if config_file else {}
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    return {**values, **{key: value for key, value in vars(args).items() if key in names}}
+
+
 def config_from_args(args: argparse.Namespace, config_file: str | Path | None = None) -> TrainConfig:
     """Dataclass defaults, then ``config_file``, then the flags present in ``args``; resolved."""
-    values = TrainConfig.from_file(config_file).to_dict() if config_file else TrainConfig().to_dict()
-    names = {f.name for f in dataclasses.fields(TrainConfig)}
-    for key, value in vars(args).items():
-        if key in names:
-            values[key] = value
-    return TrainConfig.from_dict(values).resolve()
+    return TrainConfig.from_dict(given_values(args, config_file)).resolve()

@@ -16,9 +16,11 @@ exactly.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import random
 import shutil
+import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -42,6 +44,7 @@ from plnet_plugin.baseline.checkpoint import (
 )
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.dataset import build_dataset
+from plnet_plugin.baseline.initialisation import initialise
 from plnet_plugin.baseline.interruption import (
     StopSignals,
     agree_to_stop,
@@ -55,6 +58,7 @@ from plnet_plugin.baseline.plugins import (
     plugin_names,
 )
 from plnet_plugin.baseline.pose import pose_scalars
+from plnet_plugin.baseline.resume import check_resume, checkpoint_path, read_stored_config, truncate_metrics
 from plnet_plugin.baseline.run_folder import (
     check_run_folder,
     clear_run_folder,
@@ -86,7 +90,10 @@ class Trainer:
             ``docs/architecture.md``; default :func:`~plnet_plugin.baseline.dataset.build_dataset`
             from ``config.dataset``.
         plugins: extra plugin objects or module names (besides ``config.plugins``).
-        resume: checkpoint to continue from (``"last"``: ``<out>/checkpoints/last.pt``).
+        resume: checkpoint to continue from (``"last"``: ``<out>/checkpoints/last.pt``); ``config``
+            must equal the settings stored in it but for
+            :data:`~plnet_plugin.baseline.resume.RESUMABLE_FIELDS`, else
+            :class:`~plnet_plugin.baseline.checkpoint.CheckpointError` before anything is built.
         overwrite: start afresh in a run folder that holds a run, deleting its files first
             (:func:`~plnet_plugin.baseline.run_folder.clear_run_folder`); without it or ``resume``
             such a folder raises :class:`~plnet_plugin.baseline.run_folder.RunExistsError` before
@@ -113,8 +120,10 @@ class Trainer:
             raise ValueError(f"--amp needs a CUDA device, got device {str(self.device)!r}")
         self.out = Path(cfg.out)
         self.ckpt_dir = self.out / "checkpoints"
-        resume = None if resume is None else self.ckpt_dir / "last.pt" if str(resume) == "last" else Path(resume)
+        resume = None if resume is None else checkpoint_path(self.out, resume)
         check_run_folder(self.out, resume, overwrite)
+        if resume is not None:
+            check_resume(resume, read_stored_config(resume), cfg)
         self.overwrite = overwrite
 
         torch.manual_seed(cfg.seed)
@@ -187,11 +196,12 @@ class Trainer:
         prune_step_checkpoints(self.ckpt_dir, self.cfg.keep_checkpoints)
 
     def initialise_from(self, path: Path) -> None:
-        """Load only the depth + pose weights of a checkpoint (``--init``); the optimiser, schedule,
-        step and RNG states start fresh. The number of frames may differ (3 -> 5 fine-tuning)."""
-        ckpt = load_checkpoint(path, self.device, required=("config", "model"))
-        check_compatible(path, ckpt["config"], self.cfg, ignore=("frames",))
-        load_state(self.model, ckpt["model"], "model", path)
+        """Fine-tuning (``--init``, ``--init-pose``): the weights of another run or framework
+        (:mod:`~plnet_plugin.baseline.initialisation`); the optimiser, schedule, step and RNG
+        states start fresh. Says where each network's weights came from on stderr."""
+        for note in initialise(self.model, dataclasses.replace(self.cfg, init=str(path))):
+            if self.is_main:
+                print(f"init: {note}", file=sys.stderr)
 
     def resume(self, path: Path) -> None:
         """Continue from ``path``: weights, optimiser, scheduler, RNG states and data position.
@@ -344,6 +354,7 @@ class Trainer:
         if self.is_main:
             if self.overwrite:
                 clear_run_folder(self.out)
+            truncate_metrics(self.out / "metrics.jsonl", self.step)
             self.out.mkdir(parents=True, exist_ok=True)
             remove_stale_temporaries(self.ckpt_dir)
             cfg.save(self.out / "config.yaml")

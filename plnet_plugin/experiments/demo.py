@@ -11,7 +11,7 @@
    constant depth map, the untrained reference: perfectly flat, so a method's structure numbers
    count only once its AbsRel beats that column;
 4. write ``OUT/demo.json``, ``OUT/demo.md`` (the side-by-side table) and the figures of
-   :func:`~plnet_plugin.experiments.figures.demo_figures` in ``OUT/figures``.
+   :func:`~plnet_plugin.experiments.comparison_figures.demo_figures` in ``OUT/figures``.
 
 Finished runs in ``OUT/runs`` whose stored config matches are reused, and each keeps only its
 depth network's weights, ``OUT/runs/<method>/model.pt``
@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 from plnet_plugin.experiments.budget import DemoBudget
-from plnet_plugin.experiments.figures import attach_rays, demo_figures
+from plnet_plugin.experiments.comparison_figures import attach_rays, demo_figures
 from plnet_plugin.experiments.runs import (
     evaluate_checkpoint,
     evaluate_reference,
@@ -38,8 +38,8 @@ from plnet_plugin.experiments.runs import (
 )
 
 
-def train_runs(configs: list, workers: int) -> list[Path]:
-    """:func:`~plnet_plugin.experiments.runs.train_run` of every config, ``workers`` at a time in
+def train_runs(configs: list, parallel_runs: int) -> list[Path]:
+    """:func:`~plnet_plugin.experiments.runs.train_run` of every config, ``parallel_runs`` at a time in
     single-threaded processes (1: one after the other in this process); returns the weights files
     in order.
 
@@ -48,7 +48,7 @@ def train_runs(configs: list, workers: int) -> list[Path]:
     stopped this raises :class:`~plnet_plugin.baseline.interruption.TrainingInterrupted`. A run
     that fails says why in one line and this raises ``ValueError`` after the others finished.
     """
-    if workers <= 1 or len(configs) <= 1:
+    if parallel_runs <= 1 or len(configs) <= 1:
         return [train_run(config) for config in configs]
     import multiprocessing
     import os
@@ -57,9 +57,9 @@ def train_runs(configs: list, workers: int) -> list[Path]:
 
     context = multiprocessing.get_context("spawn")
     with StopSignals() as signals:
-        for first in range(0, len(configs), workers):
+        for first in range(0, len(configs), parallel_runs):
             processes = [context.Process(target=_train_run_process, args=(config,))
-                         for config in configs[first : first + workers]]
+                         for config in configs[first : first + parallel_runs]]
             for process in processes:
                 process.start()
             passed_on = False
@@ -90,7 +90,7 @@ def _train_run_process(config) -> None:
     import torch
 
     from plnet_plugin.baseline.interruption import TrainingInterrupted
-    from plnet_plugin.cli import error_line
+    from plnet_plugin.errors import error_line
 
     torch.set_num_threads(1)
     try:
@@ -104,10 +104,10 @@ def _train_run_process(config) -> None:
         sys.exit(2)
 
 
-#: the two methods, shown in this order: (column title, TrainConfig method preset, overrides). The
+#: the two runs, shown in this order: (column title, TrainConfig method preset, overrides). The
 #: baseline is Table 3's row (b): Monodepth2's sigmoid disparity head and L_ds with PLNet's summed
 #: photometric loss, so the two columns differ only in the head and the priors
-METHODS = (("baseline", "baseline", {"photometric": "sum"}), ("PLNet", "plnet", {}))
+DEMO_RUNS = (("baseline", "baseline", {"photometric": "sum"}), ("PLNet", "plnet", {}))
 #: the column of the untrained reference (:class:`~plnet_plugin.experiments.runs.ConstantDepth`)
 REFERENCE = "constant depth"
 
@@ -128,7 +128,7 @@ STRUCTURE_ROWS = (
 def table_lines(results: dict[str, dict]) -> list[tuple[str, str, list[float], bool]]:
     """(section, metric, values per column, lower is better) for every row of the demo table; the
     columns are the methods, then the constant-depth reference when ``results`` has it."""
-    columns = [name for name, _, _ in METHODS] + ([REFERENCE] if REFERENCE in results else [])
+    columns = [name for name, _, _ in DEMO_RUNS] + ([REFERENCE] if REFERENCE in results else [])
     lines = [(section, label, [results[name][a][b] for name in columns], lower)
              for section, label, (a, b), lower in TABLE_ROWS]
     for source in ("pseudo", "exact"):
@@ -138,10 +138,10 @@ def table_lines(results: dict[str, dict]) -> list[tuple[str, str, list[float], b
     return lines
 
 
-def format_table(results: dict[str, dict]) -> str:
+def demo_table(results: dict[str, dict]) -> str:
     """The side-by-side Markdown table (baseline | PLNet | change [| constant depth])."""
     reference = REFERENCE in results
-    head = "| metric | | " + " | ".join(name for name, _, _ in METHODS) + " | PLNet vs baseline |"
+    head = "| metric | | " + " | ".join(name for name, _, _ in DEMO_RUNS) + " | PLNet vs baseline |"
     out = [head + (f" {REFERENCE} (untrained) |" if reference else ""), "|---" * (5 + reference) + "|"]
     for section, label, values, lower in table_lines(results):
         base, plnet = values[:2]
@@ -169,11 +169,11 @@ def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int
     K = test_dataset(data, budget)[0]["K"]
     configs = {method: train_config(overrides, budget.seed, budget, data, out / "runs" / method, progress,
                                     method=method, prior_warmup=budget.prior_warmup)
-               for _, method, overrides in METHODS}
+               for _, method, overrides in DEMO_RUNS}
     start = time.perf_counter()
-    weights = train_runs(list(configs.values()), budget.workers)
+    weights = train_runs(list(configs.values()), budget.parallel_runs)
     seconds["train"] = time.perf_counter() - start
-    for name, method, _ in METHODS:
+    for name, method, _ in DEMO_RUNS:
         start = time.perf_counter()
         evaluation = evaluate_checkpoint(weights[list(configs).index(method)], data, budget, progress, examples=examples,
                                          prior_cache=out / "pseudo_labels")
@@ -187,7 +187,7 @@ def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int
     figures = demo_figures(kept, out / "figures")
     seconds["total"] = time.perf_counter() - tic
     report = {"budget": dataclasses.asdict(budget), "results": results, "seconds": seconds,
-              "figures": [str(p) for p in figures], "table": format_table(results)}
+              "figures": [str(p) for p in figures], "table": demo_table(results)}
     (out / "demo.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
     (out / "demo.md").write_text(f"# {demo_title(budget)}\n\n{report['table']}\n\nBudget: {report['budget']}\n")
     return report

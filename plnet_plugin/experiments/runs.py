@@ -1,11 +1,13 @@
 """One experiment run: its data, its training config, the run cache, and its evaluation.
 
 A finished run's folder holds ``model.pt`` (the depth network's weights and config, no optimiser
-state) and ``done.json``, the config it was trained with (less :data:`DISPLAY_FIELDS`).
+state) and ``done.json``, the config it was trained with (less :data:`DISPLAY_FIELDS`), written
+atomically; an unreadable ``done.json`` is written again from ``model.pt``'s config.
 :func:`train_run` keeps a finished run whose ``done.json`` equals the config asked for (``epochs``
 aside when ``max_steps`` sets the run's length), resumes an interrupted one of the same config and trains anything else afresh, so an interrupted
 experiment continues where it stopped and several processes can share one ``--work`` folder
-(each with other ``--rows`` or ``--seeds``), the last one evaluating everything.
+(each with other ``--rows`` or ``--seeds``), the last one evaluating everything; they render the
+data one at a time (:func:`prepare_data` holds :func:`folder_lock`).
 
 The budget arguments are an :class:`~plnet_plugin.experiments.budget.AblationBudget` or a
 :class:`~plnet_plugin.experiments.budget.DemoBudget`.
@@ -13,10 +15,12 @@ The budget arguments are an :class:`~plnet_plugin.experiments.budget.AblationBud
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import shutil
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import torch
@@ -25,41 +29,55 @@ import torch
 DISPLAY_FIELDS = ("progress", "log_every", "tensorboard", "save_every")
 
 
+@contextlib.contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``folder`` (``folder/.lock``, created with the folder) for the
+    block: processes sharing ``--work`` take turns (``fcntl.flock``, released when the process ends)."""
+    import fcntl
+
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".lock", "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
 def prepare_data(root: str | Path, budget, progress: bool = True) -> Path:
-    """Render the synthetic train and test splits into ``root`` (kept when already complete)."""
+    """Render the synthetic train and test splits into ``root`` (kept when already complete). One
+    process renders at a time (:func:`folder_lock`); the others then find the data complete."""
     from plnet_plugin.data.synthetic.writer import write_synthetic_dataset
 
     root = Path(root)
-    for split, scenes, frames in (("train", budget.train_scenes, budget.train_frames),
-                                  ("test", budget.test_scenes, budget.test_frames)):
-        write_synthetic_dataset(root, split, scenes=scenes, frames=frames, height=budget.height, width=budget.width,
-                                seed=budget.data_seed, camera=budget.camera, progress=progress)
+    with folder_lock(root):
+        for split, scenes, frames in (("train", budget.train_scenes, budget.train_frames),
+                                      ("test", budget.test_scenes, budget.test_frames)):
+            write_synthetic_dataset(root, split, scenes=scenes, frames=frames, height=budget.height,
+                                    width=budget.width, seed=budget.data_seed, camera=budget.camera, progress=progress)
     return root
 
 
 def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, progress: bool = True,
                  method: str = "plnet", prior_warmup: int = 0, plugins: tuple[str, ...] = ()):
     """The resolved TrainConfig of one run: ``method``'s preset, the budget, then ``overrides``;
-    then, from the budget, ``planar_bounds`` and ``planar_init_depth`` when the head is the planar
-    head, ``disparity_range`` as the depth range of the sigmoid disparity head or of the bounded
-    planar head, and ``prior_warmup`` when the run has L_pc or L_lc. ``plugins`` are registered
+    then, from the budget, ``planar_param``, ``planar_bounds`` and ``planar_init_depth`` when the
+    head is the planar head (the last two only for a head of coefficients), ``disparity_range`` as the depth range of the sigmoid disparity head
+    or of the bounded planar head (a ``"disparity"`` planar head is always bounded), and ``prior_warmup`` when the run has L_pc or L_lc. ``plugins`` are registered
     in the run."""
     from plnet_plugin.baseline.config import TrainConfig
+    from plnet_plugin.experiments.budget import training_values
 
-    values = {"method": method, "dataset": "synthetic", "data": str(data), "out": str(out), "height": budget.height,
-              "width": budget.width, "batch_size": budget.batch_size, "lr": budget.lr, "max_steps": budget.steps,
-              "lr_decay_epochs": [], "seed": seed, "device": budget.device, "progress": progress,
-              "save_every": max(1, budget.steps // 4), "log_every": max(1, budget.steps // 20), "frame_step": budget.frame_step,
-              "pose": budget.pose, "plugins": list(plugins)}
-    for name in ("normalise_depth", "pose_translation_scale", "pose_refine"):
-        if getattr(budget, name, None) is not None:
-            values[name] = getattr(budget, name)
+    values = {**training_values(budget), "method": method, "data": str(data), "out": str(out), "seed": seed,
+              "progress": progress, "plugins": list(plugins)}
     values.update(overrides)
     config = TrainConfig(**values).resolve()
     if config.head == "planar":
-        config = dataclasses.replace(config, planar_bounds=budget.planar_bounds,
-                                     planar_init_depth=budget.planar_init_depth)
-    if config.head == "disparity" or config.planar_bounds:
+        own_init = budget.planar_param == "disparity"
+        config = dataclasses.replace(config, planar_param=budget.planar_param,
+                                     planar_bounds=budget.planar_bounds and not own_init,
+                                     planar_init_depth=None if own_init else budget.planar_init_depth)
+    if config.head == "disparity" or config.planar_bounds or config.planar_param == "disparity":
         low, high = budget.disparity_range
         config = dataclasses.replace(config, min_depth=low, max_depth=high).resolve()
     config = dataclasses.replace(config, prior_warmup=prior_warmup if config.w_pc or config.w_lc else 0).resolve()
@@ -86,7 +104,7 @@ def train_run(config) -> Path:
     while training with this config (``config.yaml`` matches) is resumed from ``last.pt``. Each
     case is said in one line on stderr.
     """
-    from plnet_plugin.baseline.checkpoint import save_weights, stored_config
+    from plnet_plugin.baseline.checkpoint import save_weights, write_text_atomically
     from plnet_plugin.baseline.config import TrainConfig
     from plnet_plugin.baseline.interruption import TrainingInterrupted
     from plnet_plugin.baseline.trainer import Trainer
@@ -95,7 +113,7 @@ def train_run(config) -> Path:
     weights, done, last = out / "model.pt", out / "done.json", out / "checkpoints" / "last.pt"
     identity = run_identity(config)
     wanted = _computed(identity)
-    stored = _computed(stored_config(json.loads(done.read_text()))) if done.is_file() else None
+    stored = _computed(finished_identity(out)) if done.is_file() else None
     if stored == wanted and weights.is_file():
         print(f"{out}: finished run of the same config, reused", file=sys.stderr)
         return weights
@@ -115,8 +133,59 @@ def train_run(config) -> Path:
                                   f"continues the run in {out}", exc.step) from None
     save_weights(last, weights)
     shutil.rmtree(out / "checkpoints")
-    done.write_text(json.dumps(identity, indent=1) + "\n")
+    write_text_atomically(done, json.dumps(identity, indent=1) + "\n")
     return weights
+
+
+def finished_identity(out: Path) -> dict:
+    """The run identity of the finished run in ``out``: its ``done.json`` (:func:`read_done`), or,
+    when that file cannot be read, the config stored in its ``model.pt``, from which ``done.json``
+    is written again (said in one line on stderr).
+
+    Raises:
+        ValueError: neither file can be read (naming ``done.json`` and what is wrong with it).
+    """
+    from plnet_plugin.baseline.checkpoint import CheckpointError, load_checkpoint, write_text_atomically
+    from plnet_plugin.baseline.config import TrainConfig
+
+    done = out / "done.json"
+    try:
+        return read_done(done)
+    except ValueError as exc:
+        try:
+            config = load_checkpoint(out / "model.pt", required=("config",))["config"]
+            identity = run_identity(TrainConfig.from_dict(config))
+        except (CheckpointError, TypeError, ValueError):
+            raise exc from None
+    write_text_atomically(done, json.dumps(identity, indent=1) + "\n")
+    print(f"{done} could not be read; written again from the config in {out / 'model.pt'}", file=sys.stderr)
+    return read_done(done)
+
+
+def read_done(path: Path) -> dict:
+    """The run identity a finished run's ``done.json`` records, with the fields it lacks filled in
+    (:func:`~plnet_plugin.baseline.checkpoint.stored_config`).
+
+    Raises:
+        ValueError: the file is empty, not JSON, not an object, or holds keys or values that are
+            not those of a training config; the message names the file and what is wrong, and
+            nothing is deleted.
+    """
+    from plnet_plugin.baseline.checkpoint import stored_config
+    from plnet_plugin.baseline.config import TrainConfig
+
+    advice = f"fix it, or delete {path.parent} to train that run afresh"
+    try:
+        values = json.loads(path.read_text())
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"{path} is not readable JSON ({' '.join(str(exc).split())}); {advice}") from None
+    if not isinstance(values, dict):
+        raise ValueError(f"{path} must hold a JSON object, got {type(values).__name__}; {advice}")
+    try:
+        TrainConfig.from_dict({k: v for k, v in values.items() if k not in DISPLAY_FIELDS})
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: {exc}; {advice}") from None
+    return stored_config(values)
 
 
 def test_dataset(data: Path, budget):

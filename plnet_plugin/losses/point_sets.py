@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from plnet_plugin.sampling import sample_point_sets
-from plnet_plugin.validation import batch_labels, check_finite, check_same_grid, check_tensor
+from plnet_plugin.validation import as_label_batch, check_finite, check_same_grid, check_tensor
 
 Keysets = tuple[torch.Tensor, torch.Tensor]
 
@@ -38,16 +38,18 @@ def point_set_loss(
 ) -> torch.Tensor:
     """Mean residual over point sets sampled inside label instances.
 
-    ``residual`` maps gathered sets (B, S, set_size, 3) to one value per set (B, S). The mean runs
+    ``residual`` maps gathered sets (B, S, set_size, 3) to one value per set (B, S), computed in
+    float32 at least (float16 and bfloat16 points, as under mixed precision, are upcast). The mean runs
     over the sets of images that have any instance; with none, the result is a zero that keeps
     the autograd graph of ``points``.
     """
     check_tensor(points, "points", 4, channels=3)
     check_finite(points, "points")
+    points = points.to(torch.promote_types(points.dtype, torch.float32))  # triple products of float16 lose the sets
     if keysets is None:
         if labels is None:
             raise ValueError("give labels (B, H, W) or precomputed keysets=(idx, valid)")
-        labels = batch_labels(labels, points.shape[0], points.device)
+        labels = as_label_batch(labels, points.shape[0], points.device)
         check_same_grid(points, "points", labels, "labels")
         if labels.device != points.device:
             raise ValueError(f"labels are on {labels.device}, points on {points.device}")
