@@ -89,8 +89,8 @@ def _level(image: torch.Tensor, size: tuple[int, int], sigma: float) -> torch.Te
     if sigma <= 0:
         return out
     radius = int(3 * sigma)
-    weights = [math.exp(-0.5 * (i / sigma) ** 2) for i in range(-radius, radius + 1)]
-    weights = [weight / sum(weights) for weight in weights]
+    kernel = [math.exp(-0.5 * (i / sigma) ** 2) for i in range(-radius, radius + 1)]
+    weights = [k / sum(kernel) for k in kernel]
     h, w = size
     padded = F.pad(out, (radius, radius, radius, radius), mode="replicate")
     rows = sum(weight * padded[..., i : i + w] for i, weight in enumerate(weights))
