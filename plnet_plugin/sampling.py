@@ -84,8 +84,10 @@ def _sort_by_id(labels: torch.Tensor, max_ids: int | None = None) -> tuple[torch
         counts = torch.from_numpy(np.bincount((ids + offsets).ravel(), minlength=batch * num_ids))
     else:
         order = torch.argsort(flat, dim=1, stable=True)
-        offsets = torch.arange(batch, device=flat.device).unsqueeze(1) * num_ids
-        counts = torch.bincount((flat + offsets).flatten(), minlength=batch * num_ids)
+        keys = (flat + torch.arange(batch, device=flat.device).unsqueeze(1) * num_ids).flatten()
+        # a scatter, not bincount, whose CUDA kernel reads the largest key back to size its output
+        counts = torch.zeros(batch * num_ids, dtype=torch.long, device=flat.device)
+        counts.scatter_add_(0, keys, torch.ones_like(keys))
     return order, counts.view(batch, num_ids)
 
 
