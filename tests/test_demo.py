@@ -62,3 +62,34 @@ def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capfd):
     assert cli.main(["demo", "--out", str(out), *TINY, "--lr", "2e-4"]) == 0
     assert all(p.stat().st_mtime_ns != before[m] for m, p in weights.items())  # another config: retrained
     assert "other settings (lr); training afresh" in capfd.readouterr().err
+
+
+def test_fine_tuning_demo_starts_both_methods_from_the_baseline_it_trained(tmp_path, capfd):
+    """--start-steps: a baseline trains first; both columns continue from its weights, PLNet on the
+    disparity-parameterised planar head, whose first prediction is the start's depth."""
+    import torch
+
+    from plnet_plugin.baseline.checkpoint import load_depth_model
+    from plnet_plugin.baseline.config import TrainConfig
+    from plnet_plugin.baseline.initialisation import initialise
+    from plnet_plugin.baseline.model import build_sfm_model
+    from plnet_plugin.baseline.plugins import make_plugin_manager
+    from plnet_plugin.experiments.budget import DemoBudget
+
+    with pytest.raises(ValueError, match="planar_param='disparity'"):
+        DemoBudget(start_steps=10)
+    out = tmp_path / "demo"
+    assert cli.main(["demo", "--out", str(out), *TINY, "--start-steps", "1", "--planar-param", "disparity"]) == 0
+    assert "a baseline trained 1 steps from scratch, then 1 more steps" in capfd.readouterr().out
+    stored = {m: json.loads((out / "runs" / m / "done.json").read_text()) for m in ("start", "baseline", "plnet")}
+    start = out / "runs" / "start" / "model.pt"
+    assert stored["baseline"]["init"] == stored["plnet"]["init"] == str(start) and stored["start"]["init"] is None
+    assert stored["plnet"]["planar_param"] == "disparity" and stored["start"]["head"] == "disparity"
+    trained, _ = load_depth_model(start)
+    config = TrainConfig.from_dict(stored["plnet"]).resolve()
+    planar = build_sfm_model(config, make_plugin_manager([], True))
+    initialise(planar, config)
+    image, K = torch.rand(1, 3, 64, 96), torch.tensor([[[60.0, 0, 47.5], [0, 60.0, 31.5], [0, 0, 1]]])
+    with torch.no_grad():
+        torch.testing.assert_close(planar.depth.eval()(image, K)[0]["depth"], trained(image, K)[0]["depth"],
+                                   rtol=1e-5, atol=1e-6)

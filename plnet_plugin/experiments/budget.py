@@ -174,6 +174,12 @@ class DemoBudget:
         prior_warmup: steps over which PLNet's L_pc and L_lc ramp up from 0.
         parallel_runs: trainings run side by side, one single-threaded process each (1: one after
             the other in this process).
+        start_steps: None: both methods train ``steps`` from scratch. N: fine-tuning, the plugin's
+            main use: the baseline first trains N steps from scratch (``OUT/runs/start``, in this
+            process), then both methods continue ``steps`` more from its weights with fresh
+            optimisers: the baseline as it is, PLNet with its priors on the planar head of
+            ``planar_param="disparity"``, which the trained disparity head converts into exactly
+            (so PLNet's first prediction is the baseline's depth). Needs ``planar_param="disparity"``.
     """
 
     steps: int = 800
@@ -197,8 +203,12 @@ class DemoBudget:
     planar_bounds: bool = True
     planar_init_depth: float | None = 3.0
     planar_param: str = "coefficients"
+    start_steps: int | None = None
 
     def __post_init__(self) -> None:
         check_budget(self)
         if self.parallel_runs < 1:
             raise ValueError(f"parallel_runs must be >= 1, got {self.parallel_runs!r}")
+        if self.start_steps is not None and (self.start_steps < 1 or self.planar_param != "disparity"):
+            raise ValueError(f"start_steps must be >= 1 and needs planar_param='disparity' (the planar head a "
+                             f"disparity head converts into), got {self.start_steps!r} with {self.planar_param!r}")

@@ -157,6 +157,9 @@ def demo_title(budget: DemoBudget) -> str:
     """The title printed above the table: what was trained, and with which camera motion."""
     motion = ("the rendered camera motion (--pose gt; the pose-network runs: docs/self_supervised.md)"
               if budget.pose == "gt" else "the pose network (self-supervised)")
+    if budget.start_steps:
+        return (f"plnet demo: a baseline trained {budget.start_steps} steps from scratch, then {budget.steps} more "
+                f"steps as it is (baseline) and with PLNet's planar head and priors (PLNet), warping with {motion}")
     return f"plnet demo: baseline vs PLNet, {budget.steps} steps from scratch, warping with {motion}"
 
 
@@ -170,6 +173,13 @@ def run_demo(budget: DemoBudget, out: Path, progress: bool = True, examples: int
     configs = {method: train_config(overrides, budget.seed, budget, data, out / "runs" / method, progress,
                                     method=method, prior_warmup=budget.prior_warmup)
                for _, method, overrides in DEMO_RUNS}
+    if budget.start_steps:
+        start = time.perf_counter()
+        _, method, overrides = DEMO_RUNS[0]
+        weights = train_run(train_config(overrides, budget.seed, dataclasses.replace(budget, steps=budget.start_steps),
+                                         data, out / "runs" / "start", progress, method=method))
+        configs = {m: dataclasses.replace(config, init=str(weights)) for m, config in configs.items()}
+        seconds["start"] = time.perf_counter() - start
     start = time.perf_counter()
     weights = train_runs(list(configs.values()), budget.parallel_runs)
     seconds["train"] = time.perf_counter() - start

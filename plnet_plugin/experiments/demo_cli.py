@@ -34,6 +34,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="steps over which PLNet's L_pc and L_lc ramp up from 0")
     parser.add_argument("--parallel-runs", type=int_at_least(1), default=defaults.parallel_runs,
                         help="trainings run side by side, one single-threaded process each")
+    parser.add_argument("--start-steps", type=_steps_or_none, default=defaults.start_steps, metavar="N|none",
+                        help="fine-tune: the baseline first trains N steps from scratch, then both methods continue "
+                             "--steps more from its weights (PLNet on --planar-param disparity); none: both from "
+                             f"scratch (default: {defaults.start_steps or 'none'})")
+
+
+def _steps_or_none(text: str) -> int | None:
+    """``--start-steps``: a step count >= 1, or ``none``."""
+    from plnet_plugin.arguments import int_at_least
+
+    return None if text.strip().lower() == "none" else int_at_least(1)(text)
 
 
 def _size(path: Path) -> int:
@@ -44,7 +55,7 @@ def written_lines(out: Path, report: dict) -> list[str]:
     """What the demo wrote where, with sizes: one line per output."""
     items = [(out / "data", "the rendered train and test rooms"),
              *((out / "runs" / method / "model.pt", f"{method}: depth network weights and config (no optimiser state)")
-               for method in ("baseline", "plnet")),
+               for method in ("start", "baseline", "plnet")),
              (out / "pseudo_labels", "superpixel and line labels of the test images"),
              *((Path(p), "figure") for p in report["figures"]),
              (out / "demo.json", "every number of the comparison"), (out / "demo.md", "the table")]
@@ -55,7 +66,8 @@ def main(args: argparse.Namespace) -> int:
     from plnet_plugin.experiments.demo import demo_title, run_demo
 
     budget = DemoBudget(**budget_arguments(args), seed=args.seed, device=args.device,
-                        prior_warmup=args.prior_warmup, parallel_runs=args.parallel_runs)
+                        prior_warmup=args.prior_warmup, parallel_runs=args.parallel_runs,
+                        start_steps=args.start_steps)
     report = run_demo(budget, args.out, args.progress)
     print(f"\n{demo_title(budget)}\n\n{report['table']}\n")
     print(f"wrote {_size(args.out) / 1e6:.0f} MB to {args.out} in {report['seconds']['total']:.0f} s:")
