@@ -14,9 +14,12 @@ fresh in every arm) with the same seeds, hence the same batches:
 
 Every run and the start are evaluated on the 32 held-out rooms under both protocols. Writes
 ``OUT/NAME.json`` (``start``: the start's rows; ``arms``: {arm: per-seed rows}; ``budget``,
-``command``) and ``OUT/NAME.md``. Example::
+``command``) and ``OUT/NAME.md``. Example, the runs split over two single-threaded processes that
+share WORK, then one call that evaluates them all::
 
-    OMP_NUM_THREADS=1 python benchmarks/finetune_priors.py --work WORK --steps 300 --seeds 0 1 2
+    OMP_NUM_THREADS=1 python benchmarks/finetune_priors.py --work WORK --arms control d --train-only &
+    OMP_NUM_THREADS=1 python benchmarks/finetune_priors.py --work WORK --arms planar --train-only
+    OMP_NUM_THREADS=1 python benchmarks/finetune_priors.py --work WORK --steps 200 --seeds 0 1 2
 """
 
 from __future__ import annotations
@@ -53,13 +56,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--work", type=Path, required=True, help="data, the start run and the fine-tuned runs")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results"), help="where the results go")
     parser.add_argument("--name", default="finetune_priors", help="file name stem of the results")
-    parser.add_argument("--steps", type=int, default=300, help="fine-tuning steps of every arm")
+    parser.add_argument("--steps", type=int, default=200, help="fine-tuning steps of every arm")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="fine-tuning seeds")
     parser.add_argument("--arms", nargs="+", choices=list(ARMS), default=list(ARMS), help="arms to run")
     parser.add_argument("--start-steps", type=int, default=1200, help="steps of the start run (row (b))")
     parser.add_argument("--start-seed", type=int, default=0, help="seed of the start run")
-    parser.add_argument("--prior-warmup", type=int, default=100,
+    parser.add_argument("--prior-warmup", type=int, default=0,
                         help="steps over which L_pc and L_lc ramp up from 0 in the fine-tuning arms that have them")
+    parser.add_argument("--train-only", action="store_true",
+                        help="train the start and the listed runs, evaluate nothing and write no results (to split "
+                             "the runs over processes that share --work; a last call without it evaluates them)")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     args = parser.parse_args(argv)
     tic = time.perf_counter()
@@ -68,6 +74,13 @@ def main(argv: list[str] | None = None) -> int:
     labels = args.work / "pseudo_labels"
     start = train_run(row_config("b", args.start_seed, budget, data,
                                  args.work / "runs" / f"b_seed{args.start_seed}", args.progress))
+    tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity")
+    configs = {(arm, seed): arm_config(arm, seed, tune, data, args.work, start, args.prior_warmup, args.progress)
+               for seed in args.seeds for arm in args.arms}
+    if args.train_only:
+        for config in configs.values():
+            train_run(config)
+        return 0
     report = {"start": result_rows(evaluate_checkpoint(start, data, budget, args.progress, prior_cache=labels),
                                    row="start", seed=args.start_seed),
               "arms": {}, "command": "python benchmarks/finetune_priors.py "
@@ -75,13 +88,10 @@ def main(argv: list[str] | None = None) -> int:
               "start_run": {"row": "b", "seed": args.start_seed, "steps": args.start_steps},
               "finetune": {"steps": args.steps, "seeds": args.seeds, "prior_warmup": args.prior_warmup,
                            "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": "fresh"}}
-    tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity")
     report["budget"] = dataclasses.asdict(tune)
-    for seed in args.seeds:
-        for arm in args.arms:
-            config = arm_config(arm, seed, tune, data, args.work, start, args.prior_warmup, args.progress)
-            evaluation = evaluate_checkpoint(train_run(config), data, tune, args.progress, prior_cache=labels)
-            report["arms"].setdefault(arm, []).extend(result_rows(evaluation, row=arm, seed=seed))
+    for (arm, seed), config in configs.items():
+        evaluation = evaluate_checkpoint(train_run(config), data, tune, args.progress, prior_cache=labels)
+        report["arms"].setdefault(arm, []).extend(result_rows(evaluation, row=arm, seed=seed))
     rows = report["start"] + [r for arm in report["arms"].values() for r in arm]
     report["relative_change_vs_control"] = {
         arm: {p: relative_change(rows, p, base="control", other=arm) for p in PROTOCOLS}

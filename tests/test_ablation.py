@@ -124,7 +124,8 @@ def test_planar_bounds_reach_the_planar_rows_and_runs_stored_without_them_stay_w
     assert bounded.planar_bounds and (bounded.min_depth, bounded.max_depth) == (0.5, 20.0)
     disparity = ablation.row_config("b", 0, budget, tmp_path, tmp_path / "b", progress=False)
     assert not disparity.planar_bounds and (disparity.min_depth, disparity.max_depth) == (0.5, 20.0)
-    demo = runs.train_config({}, 0, DemoBudget(steps=7), tmp_path, tmp_path / "d", progress=False)
+    demo = runs.train_config({}, 0, DemoBudget(steps=7, planar_param="coefficients", start_steps=None), tmp_path,
+                             tmp_path / "d", progress=False)
     assert demo.planar_bounds and (demo.min_depth, demo.max_depth) == (0.5, 20.0)  # the demo's one range
     trained = []
 

@@ -10,6 +10,8 @@ from plnet_plugin.experiments import demo
 
 TINY = ["--steps", "1", "--height", "64", "--width", "96", "--batch-size", "2", "--train-scenes", "1",
         "--train-frames", "13", "--test-scenes", "1", "--test-frames", "2", "--device", "cpu", "--no-progress"]
+#: the demo with both methods trained from scratch, PLNet on the paper's planar head
+FROM_SCRATCH = ["--start-steps", "none", "--planar-param", "coefficients"]
 
 
 def _results(abs_rel_base, abs_rel_plnet):
@@ -34,8 +36,9 @@ def test_table_marks_the_direction_of_each_change():
 
 @pytest.mark.slow
 def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capfd):
+    """Both methods from scratch (--start-steps none, PLNet's planar head of coefficients)."""
     out = tmp_path / "demo"
-    assert cli.main(["demo", "--out", str(out), *TINY]) == 0
+    assert cli.main(["demo", "--out", str(out), *FROM_SCRATCH, *TINY]) == 0
     printed = capfd.readouterr().out
     assert "| depth | AbsRel |" in printed and "flatness (exact)" in printed
     report = json.loads((out / "demo.json").read_text())
@@ -56,10 +59,10 @@ def test_demo_end_to_end_and_reuses_finished_runs(tmp_path, capfd):
     assert all((c["min_depth"], c["max_depth"]) == (0.5, 20.0) for c in stored.values())  # one depth range
     assert stored["baseline"]["planar_init_depth"] is None and report["budget"]["planar_bounds"] is True
     before = {method: path.stat().st_mtime_ns for method, path in weights.items()}
-    assert cli.main(["demo", "--out", str(out), *TINY[:-1]]) == 0  # progress bars on this time
+    assert cli.main(["demo", "--out", str(out), *FROM_SCRATCH, *TINY[:-1]]) == 0  # progress bars on this time
     assert {m: p.stat().st_mtime_ns for m, p in weights.items()} == before  # same config: reused, not retrained
     assert capfd.readouterr().err.count("finished run of the same config, reused") == 2
-    assert cli.main(["demo", "--out", str(out), *TINY, "--lr", "2e-4"]) == 0
+    assert cli.main(["demo", "--out", str(out), *FROM_SCRATCH, *TINY, "--lr", "2e-4"]) == 0
     assert all(p.stat().st_mtime_ns != before[m] for m, p in weights.items())  # another config: retrained
     assert "other settings (lr); training afresh" in capfd.readouterr().err
 
@@ -77,7 +80,7 @@ def test_fine_tuning_demo_starts_both_methods_from_the_baseline_it_trained(tmp_p
     from plnet_plugin.experiments.budget import DemoBudget
 
     with pytest.raises(ValueError, match="planar_param='disparity'"):
-        DemoBudget(start_steps=10)
+        DemoBudget(start_steps=10, planar_param="coefficients")
     out = tmp_path / "demo"
     assert cli.main(["demo", "--out", str(out), *TINY, "--start-steps", "1", "--planar-param", "disparity"]) == 0
     assert "a baseline trained 1 steps from scratch, then 1 more steps" in capfd.readouterr().out

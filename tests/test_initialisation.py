@@ -124,3 +124,13 @@ def test_a_monodepth2_model_folder_starts_the_bundled_network(tmp_path, video, t
     tuned = Trainer(tiny_config(tmp_path, video, init=str(folder)))
     start = weights(trained.model)
     assert all(torch.equal(v, start[k]) for k, v in weights(tuned.model).items() if k.startswith("depth."))
+
+
+def test_fine_tuning_puts_the_consistency_terms_on_from_the_first_step_unless_told_otherwise():
+    """The synthetic preset ramps L_pc/L_lc in over 600 steps for an untrained depth; with --init
+    the ramp defaults to 0, and a given --prior-warmup is kept."""
+    from plnet_plugin.baseline.config import TrainConfig
+
+    assert TrainConfig(dataset="synthetic").resolve().prior_warmup == 600
+    assert TrainConfig(dataset="synthetic", init="runs/b/model.pt").resolve().prior_warmup == 0
+    assert TrainConfig(dataset="synthetic", init="runs/b/model.pt", prior_warmup=50).resolve().prior_warmup == 50

@@ -123,7 +123,8 @@ class TrainConfig:
     w_pc: float | None = _opt(None, "plane consistency L_pc weight (0 = off)")
     w_lc: float | None = _opt(None, "line consistency L_lc weight (0 = off)")
     prior_warmup: int | None = _opt(None, "steps over which w_pc and w_lc ramp linearly up from 0 (0 = on from the "
-                                          "start, the paper; dataset preset: synthetic 600, nyu/folder 0)")
+                                          "start, the paper; dataset preset: synthetic 600, nyu/folder 0; "
+                                          "with --init 0, as fine-tuning a trained depth takes)")
     num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
     prior_cache: bool = _opt(True, "read the prior label maps cached by plnet priors (missing ones are computed, "
@@ -169,6 +170,8 @@ class TrainConfig:
         if self.dataset not in DATASETS:
             raise ValueError(f"dataset must be one of {DATASETS}, got {self.dataset!r}")
         values = dataclasses.asdict(self)
+        if values["init"] is not None and values["prior_warmup"] is None:
+            values["prior_warmup"] = 0  # the presets' warm-up protects an untrained depth, not a trained one
         for preset in (METHOD_PRESETS[self.method], DATASET_PRESETS[self.dataset]):
             for key, value in preset.items():
                 if values[key] is None:

@@ -142,11 +142,14 @@ class AblationBudget:
 class DemoBudget:
     """The budget of ``plnet demo``: one seed, the ablation's train split and eight test rooms.
 
-    The defaults warp with the rendered camera motion (``pose="gt"``); why, and what they cost:
+    The defaults fine-tune, the plugin's main use: a baseline trains 500 steps from scratch, then
+    continues 300 steps twice from its weights, as it is and with PLNet's planar head and priors
+    at full weight. ``start_steps=None`` trains both methods from scratch instead.
+    They warp with the rendered camera motion (``pose="gt"``); why, and what they cost:
     docs/experiments.md, section 2.
 
     Attributes:
-        steps: optimiser steps per method.
+        steps: optimiser steps per method (after the start's, with ``start_steps``).
         height, width: training and evaluation resolution (multiples of 32).
         batch_size: images per step.
         lr: Adam learning rate (the paper's 1e-4).
@@ -171,7 +174,9 @@ class DemoBudget:
             flow is mostly rotation; docs/synthetic.md).
         data_seed: base seed of the rendered rooms.
         device: ``cpu``, ``cuda`` or ``auto``.
-        prior_warmup: steps over which PLNet's L_pc and L_lc ramp up from 0.
+        prior_warmup: steps over which PLNet's L_pc and L_lc ramp up from 0 (0: full weight from the
+            first step, as fine-tuning a trained depth takes; from scratch, the consistency terms
+            need a warm-up: docs/experiments.md, section 3.7).
         parallel_runs: trainings run side by side, one single-threaded process each (1: one after
             the other in this process).
         start_steps: None: both methods train ``steps`` from scratch. N: fine-tuning, the plugin's
@@ -182,7 +187,7 @@ class DemoBudget:
             (so PLNet's first prediction is the baseline's depth). Needs ``planar_param="disparity"``.
     """
 
-    steps: int = 800
+    steps: int = 300
     height: int = 96
     width: int = 128
     batch_size: int = 4
@@ -198,12 +203,12 @@ class DemoBudget:
     camera: str = "walk"
     data_seed: int = 0
     device: str = "auto"
-    prior_warmup: int = 400
+    prior_warmup: int = 0
     parallel_runs: int = 2
     planar_bounds: bool = True
     planar_init_depth: float | None = 3.0
-    planar_param: str = "coefficients"
-    start_steps: int | None = None
+    planar_param: str = "disparity"
+    start_steps: int | None = 500
 
     def __post_init__(self) -> None:
         check_budget(self)
