@@ -35,7 +35,8 @@ from pathlib import Path
 from plnet_plugin.experiments.ablation import row_config
 from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table, relative_change, result_rows
-from plnet_plugin.experiments.runs import evaluate_checkpoint, prepare_data, train_config, train_run
+from plnet_plugin.experiments.runs import (evaluate_checkpoint, prepare_data, recorded_command, train_config,
+                                           train_run)
 
 #: arm -> the Table 3 row it continues as
 ARMS = {"control": "b", "d": "d", "planar": "l"}
@@ -83,8 +84,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     report = {"start": result_rows(evaluate_checkpoint(start, data, budget, args.progress, prior_cache=labels),
                                    row="start", seed=args.start_seed),
-              "arms": {}, "command": "python benchmarks/finetune_priors.py "
-              + shlex.join(argv or sys.argv[1:]).replace(str(args.work), "WORK").replace(str(args.out), "OUT"),
+              "arms": {}, "command": recorded_command("python benchmarks/finetune_priors.py " + shlex.join(argv or sys.argv[1:]),
+                                          WORK=args.work, OUT=args.out),
               "start_run": {"row": "b", "seed": args.start_seed, "steps": args.start_steps},
               "finetune": {"steps": args.steps, "seeds": args.seeds, "prior_warmup": args.prior_warmup,
                            "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": "fresh"}}

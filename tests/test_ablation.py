@@ -227,7 +227,7 @@ def test_budget_rejects_bad_values():
         DemoBudget(steps=0)
 
 
-def test_plnet_ablate_records_the_command_as_typed(monkeypatch, capsys):
+def test_plnet_ablate_records_the_command_as_typed_with_placeholders_for_its_folders(monkeypatch, tmp_path):
     calls = []
 
     def run_ablation(budget, out, work, rows, progress, command, note, name):
@@ -237,8 +237,10 @@ def test_plnet_ablate_records_the_command_as_typed(monkeypatch, capsys):
     monkeypatch.setattr(ablation, "run_ablation", run_ablation)
     assert cli.main(["ablate", "--steps", "3", "--rows", "b", "l", "--note", "two words", "--no-progress"]) == 0
     assert cli.main(["ablate", "--steps", "3", "--camera", "handheld", "--no-normalise-depth",
-                     "--pose-translation-scale", "0.01", "--pose-refine", "0", "--name", "ablation_selfsup"]) == 0
+                     "--pose-translation-scale", "0.01", "--pose-refine", "0", "--name", "ablation_selfsup",
+                     "--work", str(tmp_path / "w"), "--out", str(tmp_path / "w" / "out")]) == 0
     (budget, rows, command, note, name), second = calls
+    assert second[2].endswith("--name ablation_selfsup --work WORK --out OUT") and str(tmp_path) not in second[2]
     assert command == "plnet ablate --steps 3 --rows b l --note 'two words' --no-progress"
     assert (budget.steps, rows, note, name, budget.camera) == (3, ("b", "l"), "two words", "ablation_synthetic", "walk")
     assert (budget.pose_refine, second[0].camera, second[0].normalise_depth, second[0].pose_translation_scale,

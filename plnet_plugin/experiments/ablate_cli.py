@@ -51,14 +51,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run the ablation of ``args``; ``args.command_line`` (the command as typed) is recorded."""
+    """Run the ablation of ``args``; ``args.command_line`` (the command as typed, with WORK and
+    OUT for the folders) is recorded."""
     from plnet_plugin.experiments.ablation import run_ablation
+    from plnet_plugin.experiments.runs import recorded_command
 
     budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
                             device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
                             **{name: getattr(args, name, None) for name in POSE_PATH})
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
-                          getattr(args, "command_line", ""), args.note, args.name)
+                          recorded_command(getattr(args, "command_line", ""), WORK=args.work, OUT=args.out),
+                          args.note, args.name)
     for protocol in PROTOCOLS:
         print(f"\n{protocol} instances\n{ablation_table(report['rows'], protocol)}")
     print(f"\nwrote {args.out / (args.name + '.json')} ({report['seconds']['total']:.0f} s)")

@@ -29,6 +29,14 @@ import torch
 DISPLAY_FIELDS = ("progress", "log_every", "tensorboard", "save_every")
 
 
+def recorded_command(command: str, **folders: Path) -> str:
+    """``command`` with each folder's path replaced by its placeholder name (``WORK=Path(...)``), the
+    longest path first, so that a results file does not record the machine it ran on."""
+    for name, folder in sorted(folders.items(), key=lambda item: -len(str(item[1]))):
+        command = command.replace(str(folder), name)
+    return command
+
+
 @contextlib.contextmanager
 def folder_lock(folder: Path) -> Iterator[None]:
     """Hold an exclusive lock on ``folder`` (``folder/.lock``, created with the folder) for the
