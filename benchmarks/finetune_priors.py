@@ -3,8 +3,11 @@
 One start, a row-(b) network trained self-supervised under the ablation's budget (the run of
 ``plnet ablate --rows b --seeds S --steps 1200 --prior-warmup 600 --work WORK``, reused from WORK
 when it is there), continues for ``--steps`` more steps in three arms, each from the start's
-depth-only weights (``plnet train --init WORK/runs/b_seedS/model.pt``; the pose network starts
-fresh in every arm) with the same seeds, hence the same batches:
+weights with the same seeds, hence the same batches. ``--pose start`` (default) continues the
+start's pose network too (``plnet train --init WORK/runs/b_seedS/model.pt --init-pose
+WORK/runs/b_seedS/pose.pt``; runs in ``WORK/finetune_start_pose``); ``--pose fresh`` starts a new
+pose network in every arm, as from a depth network published without its pose network (runs in
+``WORK/finetune``):
 
 - ``control``: row (b) continued (disparity head, L_pe + L_ds);
 - ``d``: the same disparity head plus L_pc and L_lc (Table 3 row (d)), what ``with_priors`` and
@@ -44,12 +47,20 @@ LABELS = {"start": "start: (b) after the start's steps", "control": "control: (b
           "d": "(d): disparity head + L_pc + L_lc", "planar": "planar: PlanarHead (disparity) + L_cos + L_pc + L_lc"}
 
 
+#: --pose -> the folder under WORK of the fine-tuning runs
+RUN_FOLDERS = {"start": "finetune_start_pose", "fresh": "finetune"}
+
+
 def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path, start: Path, prior_warmup: int,
-               progress: bool = True):
+               progress: bool = True, pose: str = "start"):
     """The resolved TrainConfig of one fine-tuning run: the arm's Table 3 row under ``tune`` (whose
-    ``planar_param`` the planar arm takes), started from the weights ``start``."""
-    return train_config({**ROWS[ARMS[arm]], "init": str(start)}, seed, tune, data, work / "finetune" / f"{arm}_seed{seed}",
-                        progress, prior_warmup=prior_warmup)
+    ``planar_param`` the planar arm takes), started from the depth weights ``start`` and, with
+    ``pose`` ``"start"``, from the pose network beside them (``pose.pt``)."""
+    overrides = {**ROWS[ARMS[arm]], "init": str(start)}
+    if pose == "start":
+        overrides["init_pose"] = str(start.parent / "pose.pt")
+    return train_config(overrides, seed, tune, data, work / RUN_FOLDERS[pose] / f"{arm}_seed{seed}", progress,
+                        prior_warmup=prior_warmup)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,6 +75,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--start-seed", type=int, default=0, help="seed of the start run")
     parser.add_argument("--prior-warmup", type=int, default=0,
                         help="steps over which L_pc and L_lc ramp up from 0 in the fine-tuning arms that have them")
+    parser.add_argument("--pose", choices=list(RUN_FOLDERS), default="start",
+                        help="the arms' pose network: the start's (default) or a fresh one")
     parser.add_argument("--train-only", action="store_true",
                         help="train the start and the listed runs, evaluate nothing and write no results (to split "
                              "the runs over processes that share --work; a last call without it evaluates them)")
@@ -74,9 +87,11 @@ def main(argv: list[str] | None = None) -> int:
     data = prepare_data(args.work / "data", budget, args.progress)
     labels = args.work / "pseudo_labels"
     start = train_run(row_config("b", args.start_seed, budget, data,
-                                 args.work / "runs" / f"b_seed{args.start_seed}", args.progress))
+                                 args.work / "runs" / f"b_seed{args.start_seed}", args.progress),
+                      keep_pose=args.pose == "start")
     tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity")
-    configs = {(arm, seed): arm_config(arm, seed, tune, data, args.work, start, args.prior_warmup, args.progress)
+    configs = {(arm, seed): arm_config(arm, seed, tune, data, args.work, start, args.prior_warmup, args.progress,
+                                       args.pose)
                for seed in args.seeds for arm in args.arms}
     if args.train_only:
         for config in configs.values():
@@ -88,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                                           WORK=args.work, OUT=args.out),
               "start_run": {"row": "b", "seed": args.start_seed, "steps": args.start_steps},
               "finetune": {"steps": args.steps, "seeds": args.seeds, "prior_warmup": args.prior_warmup,
-                           "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": "fresh"}}
+                           "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": args.pose}}
     report["budget"] = dataclasses.asdict(tune)
     for (arm, seed), config in configs.items():
         evaluation = evaluate_checkpoint(train_run(config), data, tune, args.progress, prior_cache=labels)
@@ -102,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / f"{args.name}.json").write_text(json.dumps(report, indent=2) + "\n")
     text = [f"# Fine-tuning a trained (b) network with the priors\n\nCommand: `{report['command']}`\n",
             f"Start: row (b), seed {args.start_seed}, {args.start_steps} steps; every arm continues "
-            f"{args.steps} steps from its depth weights (fresh pose network), seeds {args.seeds}, L_pc / L_lc "
+            f"{args.steps} steps from its depth weights ({'the start' if args.pose == 'start' else 'a fresh'} pose network), "
+            f"seeds {args.seeds}, L_pc / L_lc "
             f"ramped in over {args.prior_warmup} steps.\n"]
     for protocol in PROTOCOLS:
         text.append(f"## {protocol} instances\n\n{ablation_table(rows, protocol, LABELS)}\n")

@@ -113,6 +113,35 @@ def test_a_finished_run_is_reused_only_for_the_same_config(tmp_path, monkeypatch
     assert calls[-1] == (8, tmp_path / "l" / "checkpoints" / "last.pt", False)
 
 
+def test_a_run_that_keeps_its_pose_network_writes_it_beside_the_depth_weights(tmp_path, monkeypatch):
+    """train_run(keep_pose=True): pose.pt holds the pose network of the last step and nothing else
+    (what --init-pose reads); a finished run without it is not silently reused for that."""
+    import torch
+
+    from plnet_plugin.baseline.checkpoint import load_checkpoint, save_checkpoint
+
+    class Recorder:
+        def __init__(self, config, resume=None, overwrite=False):
+            self.config = config
+
+        def train(self):
+            model = {"depth.w": torch.ones(2), "pose.w": torch.arange(3.0)}
+            save_checkpoint({"step": 7, "config": self.config.to_dict(), "model": model,
+                             "optimizer": {"state": torch.zeros(10)}}, Path(self.config.out) / "checkpoints" / "last.pt")
+
+    monkeypatch.setattr("plnet_plugin.baseline.trainer.Trainer", Recorder)
+    config = ablation.row_config("b", 0, AblationBudget(steps=7), tmp_path, tmp_path / "b", progress=False)
+    weights = runs.train_run(config, keep_pose=True)
+    pose = load_checkpoint(tmp_path / "b" / "pose.pt")
+    assert set(pose["model"]) == {"pose.w"} and torch.equal(pose["model"]["pose.w"], torch.arange(3.0))
+    assert "optimizer" not in pose and pose["config"] == config.to_dict()
+    assert set(load_checkpoint(weights)["model"]) == {"depth.w"}
+    (tmp_path / "b" / "pose.pt").unlink()
+    assert runs.train_run(config) == weights                        # depth only: reused
+    with pytest.raises(FileNotFoundError, match="kept no pose.pt"):
+        runs.train_run(config, keep_pose=True)
+
+
 def test_planar_bounds_reach_the_planar_rows_and_runs_stored_without_them_stay_what_they_were(tmp_path, monkeypatch):
     """A budget's planar_bounds bounds the planar rows' head to its depth range (the disparity
     head is untouched); a done.json written without the field is an unbounded run, so it is
@@ -193,6 +222,10 @@ def test_finetune_arms_start_from_the_start_weights_with_their_rows(tmp_path):
     planar = configs["planar"]
     assert planar.head == "planar" and planar.planar_param == "disparity" and planar.w_smooth == 0.2
     assert (planar.min_depth, planar.max_depth) == (configs["control"].min_depth, configs["control"].max_depth)
+    assert all(c.init_pose == str(start.parent / "pose.pt") for c in configs.values())   # the start's pose network
+    assert configs["d"].out == str(tmp_path / "finetune_start_pose" / "d_seed2")
+    fresh = module.arm_config("d", 2, tune, tmp_path, tmp_path, start, 100, False, pose="fresh")
+    assert fresh.init_pose is None and fresh.out == str(tmp_path / "finetune" / "d_seed2")
 
 
 def test_table_means_spread_and_relative_change():

@@ -59,6 +59,18 @@ def test_init_pose_takes_the_pose_network_of_another_file(tmp_path, video, train
     assert all(torch.equal(v, weights(trained.model)[k]) for k, v in weights(tuned.model).items())
 
 
+def test_pose_weights_continue_the_pose_network_beside_depth_only_weights(tmp_path, video, trained):
+    """save_weights(part="pose") + --init-pose: the run continues both networks of the checkpoint,
+    from two files that hold one network each."""
+    model_pt = save_weights(trained.ckpt_dir / "last.pt", tmp_path / "model.pt")
+    pose_pt = save_weights(trained.ckpt_dir / "last.pt", tmp_path / "pose.pt", part="pose")
+    assert all(k.startswith("pose.") for k in torch.load(pose_pt, weights_only=False)["model"])
+    tuned = Trainer(tiny_config(tmp_path, video, init=str(model_pt), init_pose=str(pose_pt)))
+    assert all(torch.equal(v, weights(trained.model)[k]) for k, v in weights(tuned.model).items())
+    with pytest.raises(ValueError, match="part"):
+        save_weights(trained.ckpt_dir / "last.pt", tmp_path / "x.pt", part="both")
+
+
 def test_a_disparity_network_goes_into_the_disparity_planar_head_with_the_same_depth(tmp_path, video, trained):
     planar = Trainer(tiny_config(tmp_path, video, method="plnet", planar_param="disparity",
                                  init=str(trained.ckpt_dir / "last.pt")))

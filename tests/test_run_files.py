@@ -4,9 +4,11 @@ finished run is never lost. Also the experiment runs' lock and atomic ``done.jso
 
 from __future__ import annotations
 
+import json
 import os
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -92,6 +94,37 @@ def test_processes_sharing_work_render_the_data_one_at_a_time(tmp_path, monkeypa
         fcntl.flock(held, fcntl.LOCK_UN)
     worker.join(timeout=10)
     assert rendered == ["train", "test"]
+
+
+def test_processes_asking_for_the_same_run_train_it_once(tmp_path, monkeypatch):
+    """Two processes that share WORK and ask for the same run (the start of finetune_priors.py's
+    split processes): the second waits on the run folder's lock, then reuses the finished run."""
+    from plnet_plugin.baseline.checkpoint import save_checkpoint, save_weights
+
+    trained = []
+
+    class Recorder:
+        def __init__(self, config, resume=None, overwrite=False):
+            self.config = config
+
+        def train(self):
+            trained.append(self.config.out)
+            out = Path(self.config.out)
+            save_checkpoint({"step": 7, "config": self.config.to_dict(), "model": {"depth.w": torch.ones(2)}},
+                            out / "checkpoints" / "last.pt")
+
+    monkeypatch.setattr("plnet_plugin.baseline.trainer.Trainer", Recorder)
+    config = ablation.row_config("b", 0, AblationBudget(steps=7), tmp_path, tmp_path / "b", progress=False)
+    with runs.folder_lock(tmp_path / "b"):                       # another process is training it
+        worker = threading.Thread(target=runs.train_run, args=(config,))
+        worker.start()
+        time.sleep(0.5)
+        assert worker.is_alive() and trained == []
+        Recorder(config).train()                                  # ... and finishes it
+        save_weights(tmp_path / "b" / "checkpoints" / "last.pt", tmp_path / "b" / "model.pt")
+        write_text_atomically(tmp_path / "b" / "done.json", json.dumps(runs.run_identity(config)))
+    worker.join(timeout=10)
+    assert not worker.is_alive() and trained == [str(tmp_path / "b")]   # the holder's run only
 
 
 @pytest.mark.parametrize("content", [b"", b"\x89PNG\r\n\x1a\n\x00\x00", b"not a png"])

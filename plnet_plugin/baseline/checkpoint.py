@@ -214,13 +214,18 @@ def check_compatible(path: str | Path, stored: dict, config, ignore: tuple[str, 
         )
 
 
-def save_weights(checkpoint: str | Path, path: str | Path) -> Path:
-    """Write the depth network of a training checkpoint and its config to ``path``, without the pose
-    network and the optimiser state (a third of the size or less); :func:`load_depth_model` reads it."""
+def save_weights(checkpoint: str | Path, path: str | Path, part: str = "depth") -> Path:
+    """Write one network of a training checkpoint and its config to ``path``, without the other
+    network and the optimiser state (a third of the size or less).
+
+    ``part`` ``"depth"`` (default) keeps the depth network, which :func:`load_depth_model` reads;
+    ``"pose"`` keeps the pose network, which ``--init-pose`` reads."""
+    if part not in ("depth", "pose"):
+        raise ValueError(f"part must be 'depth' or 'pose', not {part!r}")
     ckpt = load_checkpoint(checkpoint, required=("config", "model"))
-    depth = {k: v for k, v in ckpt["model"].items() if k.startswith("depth.")}
+    weights = {k: v for k, v in ckpt["model"].items() if k.startswith(f"{part}.")}
     return save_checkpoint({"step": ckpt.get("step"), "config": ckpt["config"], "plugins": ckpt.get("plugins", []),
-                            "model": depth}, path)
+                            "model": weights}, path)
 
 
 def load_depth_model(path: str | Path, map_location: str | torch.device = "cpu"):

@@ -103,14 +103,16 @@ def _computed(identity: dict) -> dict:
     return {k: v for k, v in identity.items() if k != "epochs" or identity.get("max_steps") is None}
 
 
-def train_run(config) -> Path:
+def train_run(config, keep_pose: bool = False) -> Path:
     """Train one config, or keep a finished run of the same config; returns its weights file.
 
     A finished run keeps ``model.pt`` (:func:`~plnet_plugin.baseline.checkpoint.save_weights`:
-    the depth network and the config) and ``done.json``; its training checkpoints are deleted. A
+    the depth network and the config), with ``keep_pose`` also ``pose.pt`` (the pose network, for
+    ``--init-pose``), and ``done.json``; its training checkpoints are deleted. A
     run folder whose ``done.json`` records another config is trained afresh, and one interrupted
     while training with this config (``config.yaml`` matches) is resumed from ``last.pt``. Each
-    case is said in one line on stderr.
+    case is said in one line on stderr. One process trains a run folder at a time
+    (:func:`folder_lock`): another that asks for the same run waits, then reuses it.
     """
     from plnet_plugin.baseline.checkpoint import save_weights, write_text_atomically
     from plnet_plugin.baseline.config import TrainConfig
@@ -118,31 +120,37 @@ def train_run(config) -> Path:
     from plnet_plugin.baseline.trainer import Trainer
 
     out = Path(config.out)
-    weights, done, last = out / "model.pt", out / "done.json", out / "checkpoints" / "last.pt"
-    identity = run_identity(config)
-    wanted = _computed(identity)
-    stored = _computed(finished_identity(out)) if done.is_file() else None
-    if stored == wanted and weights.is_file():
-        print(f"{out}: finished run of the same config, reused", file=sys.stderr)
+    with folder_lock(out):
+        weights, done, last = out / "model.pt", out / "done.json", out / "checkpoints" / "last.pt"
+        identity = run_identity(config)
+        wanted = _computed(identity)
+        stored = _computed(finished_identity(out)) if done.is_file() else None
+        if stored == wanted and weights.is_file():
+            if keep_pose and not (out / "pose.pt").is_file():
+                raise FileNotFoundError(f"{out}: the finished run there kept no pose.pt; delete the folder to train it "
+                                        "again with its pose network kept")
+            print(f"{out}: finished run of the same config, reused", file=sys.stderr)
+            return weights
+        started = (_computed(run_identity(TrainConfig.from_file(out / "config.yaml")))
+                   if (out / "config.yaml").is_file() else None)
+        resume = last if started == wanted and last.is_file() else None
+        if resume is not None:
+            print(f"{out}: resuming the interrupted run of the same config", file=sys.stderr)
+        elif stored is not None or started is not None:
+            differ = sorted(k for k in wanted if (stored or started).get(k) != wanted[k])
+            print(f"{out}: the run there has other settings ({', '.join(differ)}); training afresh", file=sys.stderr)
+        done.unlink(missing_ok=True)
+        try:
+            Trainer(config, resume=resume, overwrite=resume is None).train()
+        except TrainingInterrupted as exc:
+            raise TrainingInterrupted(exc.signum, f"interrupted at step {exc.step}; checkpoint saved; the same command "
+                                      f"continues the run in {out}", exc.step) from None
+        save_weights(last, weights)
+        if keep_pose:
+            save_weights(last, out / "pose.pt", part="pose")
+        shutil.rmtree(out / "checkpoints")
+        write_text_atomically(done, json.dumps(identity, indent=1) + "\n")
         return weights
-    started = (_computed(run_identity(TrainConfig.from_file(out / "config.yaml")))
-               if (out / "config.yaml").is_file() else None)
-    resume = last if started == wanted and last.is_file() else None
-    if resume is not None:
-        print(f"{out}: resuming the interrupted run of the same config", file=sys.stderr)
-    elif stored is not None or started is not None:
-        differ = sorted(k for k in wanted if (stored or started).get(k) != wanted[k])
-        print(f"{out}: the run there has other settings ({', '.join(differ)}); training afresh", file=sys.stderr)
-    done.unlink(missing_ok=True)
-    try:
-        Trainer(config, resume=resume, overwrite=resume is None).train()
-    except TrainingInterrupted as exc:
-        raise TrainingInterrupted(exc.signum, f"interrupted at step {exc.step}; checkpoint saved; the same command "
-                                  f"continues the run in {out}", exc.step) from None
-    save_weights(last, weights)
-    shutil.rmtree(out / "checkpoints")
-    write_text_atomically(done, json.dumps(identity, indent=1) + "\n")
-    return weights
 
 
 def finished_identity(out: Path) -> dict:
