@@ -117,9 +117,9 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / f"{args.name}.json").write_text(json.dumps(report, indent=2) + "\n")
     text = [f"# Fine-tuning a trained (b) network with the priors\n\nCommand: `{report['command']}`\n",
             f"Start: row (b), seed {args.start_seed}, {args.start_steps} steps; every arm continues "
-            f"{args.steps} steps from its depth weights ({'the start' if args.pose == 'start' else 'a fresh'} pose network), "
-            f"seeds {args.seeds}, L_pc / L_lc "
-            f"ramped in over {args.prior_warmup} steps.\n"]
+            f"{args.steps} steps from its depth weights and {'the start' if args.pose == 'start' else 'a fresh'} "
+            f"pose network, seeds {args.seeds}, L_pc / L_lc "
+            + (f"ramped in over {args.prior_warmup} steps.\n" if args.prior_warmup else "at full weight from the first step.\n")]
     for protocol in PROTOCOLS:
         text.append(f"## {protocol} instances\n\n{ablation_table(rows, protocol, LABELS)}\n")
         for arm, change in report["relative_change_vs_control"].items():
