@@ -7,7 +7,9 @@ weights with the same seeds, hence the same batches. ``--pose start`` (default) 
 start's pose network too (``plnet train --init WORK/runs/b_seedS/model.pt --init-pose
 WORK/runs/b_seedS/pose.pt``; runs in ``WORK/finetune_start_pose``); ``--pose fresh`` starts a new
 pose network in every arm, as from a depth network published without its pose network (runs in
-``WORK/finetune``):
+``WORK/finetune``). ``--pose-refine N`` sets the arms' direct alignment (runs in that folder with
+``_pose_refineN``): with 0 the warp takes the pose network's motion, which does not depend on the
+depth that the priors shape:
 
 - ``control``: row (b) continued (disparity head, L_pe + L_ds);
 - ``d``: the same disparity head plus L_pc and L_lc (Table 3 row (d)), what ``with_priors`` and
@@ -35,6 +37,7 @@ import sys
 import time
 from pathlib import Path
 
+from plnet_plugin.arguments import int_at_least
 from plnet_plugin.experiments.ablation import row_config
 from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table, relative_change, result_rows
@@ -59,7 +62,8 @@ def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path
     overrides = {**ROWS[ARMS[arm]], "init": str(start)}
     if pose == "start":
         overrides["init_pose"] = str(start.parent / "pose.pt")
-    return train_config(overrides, seed, tune, data, work / RUN_FOLDERS[pose] / f"{arm}_seed{seed}", progress,
+    folder = RUN_FOLDERS[pose] + ("" if tune.pose_refine is None else f"_pose_refine{tune.pose_refine}")
+    return train_config(overrides, seed, tune, data, work / folder / f"{arm}_seed{seed}", progress,
                         prior_warmup=prior_warmup)
 
 
@@ -77,6 +81,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="steps over which L_pc and L_lc ramp up from 0 in the fine-tuning arms that have them")
     parser.add_argument("--pose", choices=list(RUN_FOLDERS), default="start",
                         help="the arms' pose network: the start's (default) or a fresh one")
+    parser.add_argument("--pose-refine", type=int_at_least(0), default=None, metavar="N",
+                        help="direct-alignment iterations per level in the arms (default: the start's, the synthetic "
+                             "preset's 5; 0 warps with the pose network's motion, which does not see the depth; runs "
+                             "in a folder of their own)")
     parser.add_argument("--train-only", action="store_true",
                         help="train the start and the listed runs, evaluate nothing and write no results (to split "
                              "the runs over processes that share --work; a last call without it evaluates them)")
@@ -89,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     start = train_run(row_config("b", args.start_seed, budget, data,
                                  args.work / "runs" / f"b_seed{args.start_seed}", args.progress),
                       keep_pose=args.pose == "start")
-    tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity")
+    tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity",
+                               pose_refine=args.pose_refine)
     configs = {(arm, seed): arm_config(arm, seed, tune, data, args.work, start, args.prior_warmup, args.progress,
                                        args.pose)
                for seed in args.seeds for arm in args.arms}
@@ -103,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
                                           WORK=args.work, OUT=args.out),
               "start_run": {"row": "b", "seed": args.start_seed, "steps": args.start_steps},
               "finetune": {"steps": args.steps, "seeds": args.seeds, "prior_warmup": args.prior_warmup,
-                           "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": args.pose}}
+                           "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": args.pose,
+                           "pose_refine": args.pose_refine}}
     report["budget"] = dataclasses.asdict(tune)
     for (arm, seed), config in configs.items():
         evaluation = evaluate_checkpoint(train_run(config), data, tune, args.progress, prior_cache=labels)
@@ -118,7 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     text = [f"# Fine-tuning a trained (b) network with the priors\n\nCommand: `{report['command']}`\n",
             f"Start: row (b), seed {args.start_seed}, {args.start_steps} steps; every arm continues "
             f"{args.steps} steps from its depth weights and {'the start' if args.pose == 'start' else 'a fresh'} "
-            f"pose network, seeds {args.seeds}, L_pc / L_lc "
+            f"pose network{'' if args.pose_refine is None else f' ({args.pose_refine} direct-alignment iterations)'}, "
+            f"seeds {args.seeds}, L_pc / L_lc "
             + (f"ramped in over {args.prior_warmup} steps.\n" if args.prior_warmup else "at full weight from the first step.\n")]
     for protocol in PROTOCOLS:
         text.append(f"## {protocol} instances\n\n{ablation_table(rows, protocol, LABELS)}\n")

@@ -226,6 +226,10 @@ def test_finetune_arms_start_from_the_start_weights_with_their_rows(tmp_path):
     assert configs["d"].out == str(tmp_path / "finetune_start_pose" / "d_seed2")
     fresh = module.arm_config("d", 2, tune, tmp_path, tmp_path, start, 100, False, pose="fresh")
     assert fresh.init_pose is None and fresh.out == str(tmp_path / "finetune" / "d_seed2")
+    unaligned = module.arm_config("planar", 2, dataclasses.replace(tune, pose_refine=0), tmp_path, tmp_path, start, 0,
+                                  False)
+    assert unaligned.pose_refine == 0 and configs["planar"].pose_refine == 5
+    assert unaligned.out == str(tmp_path / "finetune_start_pose_pose_refine0" / "planar_seed2")
 
 
 def test_table_means_spread_and_relative_change():
