@@ -125,12 +125,13 @@ def main(argv: list[str] | None = None) -> int:
     report["seconds"] = time.perf_counter() - tic
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{args.name}.json").write_text(json.dumps(report, indent=2) + "\n")
+    pose = "the start pose network" if args.pose == "start" else "a fresh pose network"
+    if args.pose_refine is not None:
+        pose += f" ({args.pose_refine} direct-alignment iterations)"
+    priors = f"ramped in over {args.prior_warmup} steps" if args.prior_warmup else "at full weight from the first step"
     text = [f"# Fine-tuning a trained (b) network with the priors\n\nCommand: `{report['command']}`\n",
-            f"Start: row (b), seed {args.start_seed}, {args.start_steps} steps; every arm continues "
-            f"{args.steps} steps from its depth weights and {'the start' if args.pose == 'start' else 'a fresh'} "
-            f"pose network{'' if args.pose_refine is None else f' ({args.pose_refine} direct-alignment iterations)'}, "
-            f"seeds {args.seeds}, L_pc / L_lc "
-            + (f"ramped in over {args.prior_warmup} steps.\n" if args.prior_warmup else "at full weight from the first step.\n")]
+            f"Start: row (b), seed {args.start_seed}, {args.start_steps} steps; every arm continues {args.steps} steps "
+            f"from its depth weights and {pose}, seeds {args.seeds}, L_pc / L_lc {priors}.\n"]
     for protocol in PROTOCOLS:
         text.append(f"## {protocol} instances\n\n{ablation_table(rows, protocol, LABELS)}\n")
         for arm, change in report["relative_change_vs_control"].items():

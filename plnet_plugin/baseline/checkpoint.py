@@ -214,15 +214,16 @@ def check_compatible(path: str | Path, stored: dict, config, ignore: tuple[str, 
         )
 
 
-def save_weights(checkpoint: str | Path, path: str | Path, part: str = "depth") -> Path:
+def save_weights(checkpoint: str | Path | dict, path: str | Path, part: str = "depth") -> Path:
     """Write one network of a training checkpoint and its config to ``path``, without the other
     network and the optimiser state (a third of the size or less).
 
-    ``part`` ``"depth"`` (default) keeps the depth network, which :func:`load_depth_model` reads;
-    ``"pose"`` keeps the pose network, which ``--init-pose`` reads."""
+    ``checkpoint`` is the file or, to write both parts from one read, what :func:`load_checkpoint`
+    returned for it. ``part`` ``"depth"`` (default) keeps the depth network, which
+    :func:`load_depth_model` reads; ``"pose"`` keeps the pose network, which ``--init-pose`` reads."""
     if part not in ("depth", "pose"):
         raise ValueError(f"part must be 'depth' or 'pose', not {part!r}")
-    ckpt = load_checkpoint(checkpoint, required=("config", "model"))
+    ckpt = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint, required=("config", "model"))
     weights = {k: v for k, v in ckpt["model"].items() if k.startswith(f"{part}.")}
     return save_checkpoint({"step": ckpt.get("step"), "config": ckpt["config"], "plugins": ckpt.get("plugins", []),
                             "model": weights}, path)

@@ -114,7 +114,7 @@ def train_run(config, keep_pose: bool = False) -> Path:
     case is said in one line on stderr. One process trains a run folder at a time
     (:func:`folder_lock`): another that asks for the same run waits, then reuses it.
     """
-    from plnet_plugin.baseline.checkpoint import save_weights, write_text_atomically
+    from plnet_plugin.baseline.checkpoint import load_checkpoint, save_weights, write_text_atomically
     from plnet_plugin.baseline.config import TrainConfig
     from plnet_plugin.baseline.interruption import TrainingInterrupted
     from plnet_plugin.baseline.trainer import Trainer
@@ -145,9 +145,10 @@ def train_run(config, keep_pose: bool = False) -> Path:
         except TrainingInterrupted as exc:
             raise TrainingInterrupted(exc.signum, f"interrupted at step {exc.step}; checkpoint saved; the same command "
                                       f"continues the run in {out}", exc.step) from None
-        save_weights(last, weights)
+        trained = load_checkpoint(last, required=("config", "model"))
+        save_weights(trained, weights)
         if keep_pose:
-            save_weights(last, out / "pose.pt", part="pose")
+            save_weights(trained, out / "pose.pt", part="pose")
         shutil.rmtree(out / "checkpoints")
         write_text_atomically(done, json.dumps(identity, indent=1) + "\n")
         return weights
