@@ -9,7 +9,10 @@ WORK/runs/b_seedS/pose.pt``; runs in ``WORK/finetune_start_pose``); ``--pose fre
 pose network in every arm, as from a depth network published without its pose network (runs in
 ``WORK/finetune``). ``--pose-refine N`` sets the arms' direct alignment (runs in that folder with
 ``_pose_refineN``): with 0 the warp takes the pose network's motion, which does not depend on the
-depth that the priors shape:
+depth that the priors shape. ``--motion start`` warps every arm with the motion of the frozen
+start instead (``plnet train --motion-from WORK/runs/b_seedS/model.pt``: the start's pose network
+refined on the start's depth, :mod:`plnet_plugin.baseline.motion_reference`), a motion as good as
+the start's that the priors cannot move (runs in that folder with ``_motion_start``):
 
 - ``control``: row (b) continued (disparity head, L_pe + L_ds);
 - ``d``: the same disparity head plus L_pc and L_lc (Table 3 row (d)), what ``with_priors`` and
@@ -55,14 +58,18 @@ RUN_FOLDERS = {"start": "finetune_start_pose", "fresh": "finetune"}
 
 
 def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path, start: Path, prior_warmup: int,
-               progress: bool = True, pose: str = "start"):
+               progress: bool = True, pose: str = "start", motion: str = "own"):
     """The resolved TrainConfig of one fine-tuning run: the arm's Table 3 row under ``tune`` (whose
     ``planar_param`` the planar arm takes), started from the depth weights ``start`` and, with
-    ``pose`` ``"start"``, from the pose network beside them (``pose.pt``)."""
+    ``pose`` ``"start"``, from the pose network beside them (``pose.pt``); with ``motion``
+    ``"start"`` the warp takes the frozen start's motion (``motion_from``)."""
     overrides = {**ROWS[ARMS[arm]], "init": str(start)}
     if pose == "start":
         overrides["init_pose"] = str(start.parent / "pose.pt")
-    folder = RUN_FOLDERS[pose] + ("" if tune.pose_refine is None else f"_pose_refine{tune.pose_refine}")
+    if motion == "start":
+        overrides["motion_from"] = str(start)
+    folder = (RUN_FOLDERS[pose] + ("" if tune.pose_refine is None else f"_pose_refine{tune.pose_refine}")
+              + ("_motion_start" if motion == "start" else ""))
     return train_config(overrides, seed, tune, data, work / folder / f"{arm}_seed{seed}", progress,
                         prior_warmup=prior_warmup)
 
@@ -85,6 +92,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="direct-alignment iterations per level in the arms (default: the start's, the synthetic "
                              "preset's 5; 0 warps with the pose network's motion, which does not see the depth; runs "
                              "in a folder of their own)")
+    parser.add_argument("--motion", choices=("own", "start"), default="own",
+                        help="the motion the arms warp with: each arm's own (its pose network refined on its depth; "
+                             "default) or the frozen start's (--motion-from the start's model.pt)")
     parser.add_argument("--train-only", action="store_true",
                         help="train the start and the listed runs, evaluate nothing and write no results (to split "
                              "the runs over processes that share --work; a last call without it evaluates them)")
@@ -96,11 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     labels = args.work / "pseudo_labels"
     start = train_run(row_config("b", args.start_seed, budget, data,
                                  args.work / "runs" / f"b_seed{args.start_seed}", args.progress),
-                      keep_pose=args.pose == "start")
+                      keep_pose=args.pose == "start" or args.motion == "start")
     tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity",
                                pose_refine=args.pose_refine)
     configs = {(arm, seed): arm_config(arm, seed, tune, data, args.work, start, args.prior_warmup, args.progress,
-                                       args.pose)
+                                       args.pose, args.motion)
                for seed in args.seeds for arm in args.arms}
     if args.train_only:
         for config in configs.values():
@@ -113,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
               "start_run": {"row": "b", "seed": args.start_seed, "steps": args.start_steps},
               "finetune": {"steps": args.steps, "seeds": args.seeds, "prior_warmup": args.prior_warmup,
                            "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": args.pose,
-                           "pose_refine": args.pose_refine}}
+                           "pose_refine": args.pose_refine, "motion": args.motion}}
     report["budget"] = dataclasses.asdict(tune)
     for (arm, seed), config in configs.items():
         evaluation = evaluate_checkpoint(train_run(config), data, tune, args.progress, prior_cache=labels)
@@ -128,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     pose = "the start pose network" if args.pose == "start" else "a fresh pose network"
     if args.pose_refine is not None:
         pose += f" ({args.pose_refine} direct-alignment iterations)"
+    if args.motion == "start":
+        pose += ", warped with the frozen start's motion"
     priors = f"ramped in over {args.prior_warmup} steps" if args.prior_warmup else "at full weight from the first step"
     text = [f"# Fine-tuning a trained (b) network with the priors\n\nCommand: `{report['command']}`\n",
             f"Start: row (b), seed {args.start_seed}, {args.start_steps} steps; every arm continues {args.steps} steps "

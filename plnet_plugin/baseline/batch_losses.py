@@ -7,7 +7,8 @@ trained scale the depth, upsampled to the input resolution, warps the un-jittere
 into the target view; with the pose network and ``normalise_depth`` the warp uses the depth
 divided by its per-image mean, and with ``pose_refine`` the motion is first refined by direct
 alignment (:mod:`~plnet_plugin.baseline.direct_alignment`), the network learning it through
-``L_pose``. The photometric, smoothness and extra-loss hooks
+``L_pose``; with ``motion_from`` the warp takes the motion of a frozen trained run instead
+(:mod:`~plnet_plugin.baseline.motion_reference`), which the pose network learns the same way. The photometric, smoothness and extra-loss hooks
 (:mod:`~plnet_plugin.baseline.hookspec`) return named weighted terms; each is averaged over the
 scales, ``L_pose`` is computed once per batch, and the total is their sum.
 """
@@ -23,6 +24,7 @@ from torch import nn
 
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.direct_alignment import motion_distillation, refine_motion
+from plnet_plugin.baseline.motion_reference import MotionReference
 from plnet_plugin.baseline.plugins import plugin_names
 from plnet_plugin.baseline.view_synthesis import relative_motion, warp_source
 from plnet_plugin.geometry import pixel_rays
@@ -47,7 +49,7 @@ def _warp_depths(heads: dict[int, dict], batch: dict[str, Any], cfg: TrainConfig
 
 
 def batch_losses(model: nn.Module, batch: dict[str, Any], cfg: TrainConfig, pm: pluggy.PluginManager,
-                 step: int) -> tuple[torch.Tensor, dict[str, torch.Tensor], dict[int, dict]]:
+                 step: int, motion_reference: MotionReference | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor], dict[int, dict]]:
     """Forward pass and loss terms of one batch already on the model's device.
 
     Args:
@@ -59,6 +61,8 @@ def batch_losses(model: nn.Module, batch: dict[str, Any], cfg: TrainConfig, pm: 
         cfg: the resolved run config.
         pm: the plugin manager whose hooks give the loss terms.
         step: optimiser steps done so far (passed to ``plnet_extra_losses``, e.g. for warm-ups).
+        motion_reference: the frozen run whose motion the warp takes (``cfg.motion_from``); None:
+            the run's own pose network, refined on its depth with ``cfg.pose_refine``.
 
     Returns:
         ``(total, terms, outputs)``: the scalar loss, ``{name: term averaged over scales}``,
@@ -86,7 +90,12 @@ def batch_losses(model: nn.Module, batch: dict[str, Any], cfg: TrainConfig, pm: 
     rays = pixel_rays(K, H, W)
     depths, warp_depths = _warp_depths(heads, batch, cfg, (H, W))
     terms: dict[str, torch.Tensor] = {}
-    if cfg.pose == "net" and cfg.pose_refine:
+    alignment = None
+    if motion_reference is not None:
+        reference = motion_reference.motion(color, K, offsets)
+        terms["L_pose"] = motion_distillation(poses, reference, cfg.pose_translation_scale)
+        network_poses, poses = poses, reference
+    elif cfg.pose == "net" and cfg.pose_refine:
         alignment = refine_motion(target, sources, warp_depths[cfg.scales[0]], poses, K, iterations=cfg.pose_refine)
         terms["L_pose"] = motion_distillation(poses, alignment.motion, cfg.pose_translation_scale)
         network_poses, poses = poses, alignment.motion
@@ -99,7 +108,9 @@ def batch_losses(model: nn.Module, batch: dict[str, Any], cfg: TrainConfig, pm: 
         out = {"head": head, "depth": depth, "rays": rays, "points": depth * rays,
                "warped": warped.view(B, S, *warped.shape[1:]), "poses": poses, "K": K}
         if "L_pose" in terms:
-            out["network_poses"], out["alignment"] = network_poses, alignment
+            out["network_poses"] = network_poses
+        if alignment is not None:
+            out["alignment"] = alignment
         hook.plnet_after_geometry(outputs=out, batch=batch, scale=s, config=cfg)
         size = head["disp"].shape[-2:]
         image_s = target if size == (H, W) else F.interpolate(target, size, mode="area")

@@ -113,6 +113,11 @@ class TrainConfig:
     pose_refine: int | None = _opt(None, "Gauss-Newton iterations per pyramid level of direct photometric alignment "
                                          "that refine the pose network's motion on the current depth before the warp "
                                          "(0 = off, the paper; dataset preset: synthetic 5, nyu/folder 0)")
+    motion_from: str | None = _opt(None, "warp with the camera motion of a frozen trained run instead of this run's own: "
+                                         "FILE is its training checkpoint, or its model.pt with pose.pt beside it; its "
+                                         "pose network's motion refined by pose_refine iterations of direct alignment on "
+                                         "its own depth, which this run's priors cannot reshape; this run's pose network "
+                                         "learns that motion (L_pose) (pose network only; default: the run's own)")
     depth: str = _opt("net", "depth for view synthesis: the depth network, or the data's ground-truth depth "
                              "(synthetic data; a control in which only the pose network learns)", DEPTH_SOURCES)
     # losses
@@ -220,6 +225,8 @@ class TrainConfig:
         if self.planar_param == "disparity" and (self.planar_init_depth is not None or self.planar_bounds):
             raise ValueError("planar_param='disparity' is bounded by min_depth/max_depth and starts from its own "
                              "init: it takes neither planar_init_depth nor planar_bounds")
+        if self.motion_from is not None and self.pose != "net":
+            raise ValueError(f"motion_from replaces the pose network's motion; it needs pose='net', got {self.pose!r}")
         if self.pose_refine is not None and self.pose_refine < 0:
             raise ValueError(f"pose_refine must be >= 0, got {self.pose_refine}")
         if self.keep_checkpoints is not None and self.keep_checkpoints < 0:

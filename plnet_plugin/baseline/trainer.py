@@ -57,6 +57,7 @@ from plnet_plugin.baseline.plugins import (
     make_plugin_manager,
     plugin_names,
 )
+from plnet_plugin.baseline.motion_reference import load_motion_reference
 from plnet_plugin.baseline.pose import pose_scalars
 from plnet_plugin.baseline.resume import check_resume, checkpoint_path, read_stored_config, truncate_metrics
 from plnet_plugin.baseline.run_folder import (
@@ -155,6 +156,8 @@ class Trainer:
             self.resume(resume)
         elif cfg.init is not None:
             self.initialise_from(Path(cfg.init))
+        self.motion_reference = (load_motion_reference(cfg, self.pm).to(self.device)
+                                 if cfg.motion_from is not None else None)
         self.ddp_model = wrap_ddp(self.model, self.device, self.world_size)
 
     # ------------------------------------------------------------------ checkpoints
@@ -241,7 +244,7 @@ class Trainer:
             ``(total, terms, outputs)``: the scalar loss, ``{name: term averaged over scales}``,
             and ``{scale: outputs dict}`` (see ``plnet_after_geometry``).
         """
-        return batch_losses(self.ddp_model, batch, self.cfg, self.pm, self.step)
+        return batch_losses(self.ddp_model, batch, self.cfg, self.pm, self.step, self.motion_reference)
 
     def train_step(self, batch: dict[str, Any], log: bool = True) -> dict[str, float]:
         """One optimiser step on a CPU batch; returns the step's scalars.

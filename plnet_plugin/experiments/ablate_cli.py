@@ -45,6 +45,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plugin", dest="plugins", action="append", default=[],
                         help="extra plugin module for every run (repeatable), e.g. gt_prior_labels (default: none)")
     add_config_arguments(parser, POSE_PATH)
+    parser.add_argument("--motion-row", choices=list(ROWS), default=None,
+                        help="warp every run with the frozen motion of this row's run of the same seed (trained first "
+                             "where WORK lacks it): one motion for all rows that the priors cannot move (default: "
+                             "each run its own)")
     parser.add_argument("--name", default="ablation_synthetic",
                         help="file name stem of the results: NAME.json, NAME.md, NAME_points.png")
     parser.add_argument("--note", default="", help="a remark stored with the results, e.g. 'smoke run' (default: none)")
@@ -58,6 +62,7 @@ def main(args: argparse.Namespace) -> int:
 
     budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
                             device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
+                            motion_row=args.motion_row,
                             **{name: getattr(args, name, None) for name in POSE_PATH})
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
                           recorded_command(getattr(args, "command_line", ""), WORK=args.work, OUT=args.out),

@@ -45,11 +45,23 @@ from plnet_plugin.experiments.runs import (
 )
 
 
-def row_config(row: str, seed: int, budget: AblationBudget, data: Path, out: Path, progress: bool = True):
+def row_config(row: str, seed: int, budget: AblationBudget, data: Path, out: Path, progress: bool = True,
+               motion_from: Path | None = None):
     """The resolved TrainConfig of Table 3 row ``row`` trained with ``seed`` under ``budget``
-    (its ``prior_warmup`` and ``plugins`` included), run folder ``out``."""
-    return train_config(ROWS[row], seed, budget, data, out, progress, prior_warmup=budget.prior_warmup,
+    (its ``prior_warmup`` and ``plugins`` included), run folder ``out``, warped with the motion
+    of the frozen run ``motion_from`` where one is given."""
+    overrides = {**ROWS[row], **({} if motion_from is None else {"motion_from": str(motion_from)})}
+    return train_config(overrides, seed, budget, data, out, progress, prior_warmup=budget.prior_warmup,
                         plugins=budget.plugins)
+
+
+def motion_reference_run(budget: AblationBudget, seed: int, data: Path, work: Path, progress: bool = True) -> Path:
+    """The weights of ``budget.motion_row``'s run of ``seed`` (its own motion, kept with its pose
+    network), trained first where WORK lacks it."""
+    row = budget.motion_row
+    config = row_config(row, seed, dataclasses.replace(budget, motion_row=None), data, work / "runs" / f"{row}_seed{seed}",
+                        progress)
+    return train_run(config, keep_pose=True)
 
 
 def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str, ...] = tuple(ROWS),
@@ -75,9 +87,12 @@ def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str,
                                    max_images=budget.test_images)
     results.extend(result_rows(reference, row=REFERENCE_ROW, seed=None))
     for seed in budget.seeds:
+        motion_from = None if budget.motion_row is None else motion_reference_run(budget, seed, data, work, progress)
+        suffix = "" if budget.motion_row is None else f"_motion_{budget.motion_row}"
         for row in rows:
             start = time.perf_counter()
-            config = row_config(row, seed, budget, data, work / "runs" / f"{row}_seed{seed}", progress)
+            config = row_config(row, seed, budget, data, work / "runs" / f"{row}_seed{seed}{suffix}", progress,
+                                motion_from)
             checkpoint = train_run(config)
             evaluation = evaluate_checkpoint(checkpoint, data, budget, progress, examples=1,
                                              prior_cache=work / "pseudo_labels", max_images=budget.test_images)

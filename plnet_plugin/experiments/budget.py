@@ -103,6 +103,11 @@ class AblationBudget:
         planar_param: ``TrainConfig.planar_param`` of the planar rows: ``"coefficients"`` (the
             paper's c~) or ``"disparity"`` (a sigmoid inverse depth in ``disparity_range`` and two
             plane slopes; ``PlanarHead``'s docstring).
+        motion_row: a Table 3 row whose run of the same seed (trained first where it is missing,
+            kept with its pose network) gives every run its camera motion, frozen
+            (``TrainConfig.motion_from``; :mod:`~plnet_plugin.baseline.motion_reference`), so all
+            rows warp with one motion the priors cannot move; runs in ``ROW_seedS_motion_R``
+            (None: every run its own motion). Needs ``pose="net"``.
         plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
             ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
             L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
@@ -133,9 +138,13 @@ class AblationBudget:
     planar_bounds: bool = False
     planar_init_depth: float | None = None
     planar_param: str = "coefficients"
+    motion_row: str | None = None
 
     def __post_init__(self) -> None:
         check_budget(self)
+        if self.motion_row is not None and self.pose != "net":
+            raise ValueError(f"motion_row gives the runs a trained pose network's motion; it needs pose='net', "
+                             f"got {self.pose!r}")
 
 
 @dataclass
