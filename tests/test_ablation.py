@@ -181,7 +181,7 @@ def test_planar_bounds_reach_the_planar_rows_and_runs_stored_without_them_stay_w
 def test_planar_param_reaches_the_planar_rows_and_brings_its_own_bounds_and_start(tmp_path):
     """A ``"disparity"`` planar head takes the budget's depth range and neither the bounds nor the
     plane start of a head of coefficients; the disparity rows are unaffected, and a run stored
-    before ``planar_param`` and ``init_pose`` existed is the same run."""
+    before ``planar_param``, ``init_pose`` and ``motion_from`` existed is the same run."""
     budget = AblationBudget(steps=7, disparity_range=(0.5, 20.0), planar_bounds=True, planar_init_depth=3.0,
                             planar_param="disparity")
     planar = ablation.row_config("l", 0, budget, tmp_path, tmp_path / "l", progress=False)
@@ -195,6 +195,7 @@ def test_planar_param_reaches_the_planar_rows_and_brings_its_own_bounds_and_star
     identity = runs.run_identity(default)
     identity.pop("planar_param")
     identity.pop("init_pose")
+    identity.pop("motion_from")
     from plnet_plugin.baseline.checkpoint import stored_config
 
     assert runs._computed(stored_config(identity)) == runs._computed(runs.run_identity(default))

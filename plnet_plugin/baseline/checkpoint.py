@@ -38,10 +38,11 @@ ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frame
 
 #: fields a stored config may lack, with the value that rebuilds the run that stored it: a run
 #: whose config has no ``planar_bounds``, ``planar_init_depth`` or ``planar_param`` trained an
-#: unbounded planar head of coefficients from PyTorch's random initialisation, and one without
-#: ``init_pose`` took no pose weights of their own
+#: unbounded planar head of coefficients from PyTorch's random initialisation, one without
+#: ``init_pose`` took no pose weights of their own, and one without ``motion_from`` warped with
+#: its own motion
 STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None, "planar_param": "coefficients",
-                   "init_pose": None}
+                   "init_pose": None, "motion_from": None}
 
 
 def stored_config(values: dict[str, Any]) -> dict[str, Any]:

@@ -137,7 +137,8 @@ def train_run(config, keep_pose: bool = False) -> Path:
         if resume is not None:
             print(f"{out}: resuming the interrupted run of the same config", file=sys.stderr)
         elif stored is not None or started is not None:
-            differ = sorted(k for k in wanted if (stored or started).get(k) != wanted[k])
+            there = stored or started
+            differ = sorted(k for k in set(wanted) | set(there) if there.get(k, "absent") != wanted.get(k, "absent"))
             print(f"{out}: the run there has other settings ({', '.join(differ)}); training afresh", file=sys.stderr)
         done.unlink(missing_ok=True)
         try:
