@@ -4,17 +4,12 @@ from __future__ import annotations
 
 import pytest
 import torch
-from test_trainer import tiny_config, write_tiny_video
+from tiny_run import tiny_config
 
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.plugins import make_plugin_manager, plugin_names
 from plnet_plugin.baseline.trainer import Trainer
 from plnet_plugin.head import PlanarHead
-
-
-@pytest.fixture(scope="module")
-def video(tmp_path_factory):
-    return write_tiny_video(tmp_path_factory.mktemp("video"))
 
 
 def test_adapter_is_registered_by_the_entry_point_group():

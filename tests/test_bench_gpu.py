@@ -7,7 +7,7 @@ import importlib.util
 import json
 from pathlib import Path
 
-from test_trainer import write_tiny_video
+from tiny_run import write_tiny_video
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_gpu.py"
 

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_trainer import HEIGHT, WIDTH, write_tiny_video
+from tiny_run import HEIGHT, WIDTH, write_tiny_video
 
 from plnet_plugin.baseline.checkpoint import load_checkpoint
 from plnet_plugin.baseline.hookspec import hookimpl

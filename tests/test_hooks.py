@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from test_trainer import HEIGHT, WIDTH, tiny_config, write_tiny_video
+from tiny_run import HEIGHT, WIDTH, tiny_config
 
 from plnet_plugin.baseline import hookspec
 from plnet_plugin.baseline.hookspec import hookimpl
@@ -54,11 +54,6 @@ class Recorder:
     @hookimpl
     def plnet_log(self, step, scalars, images, config):
         self._record("plnet_log", step=step, scalars=dict(scalars), images=images)
-
-
-@pytest.fixture(scope="module")
-def video(tmp_path_factory):
-    return write_tiny_video(tmp_path_factory.mktemp("video"))
 
 
 def test_every_hook_has_a_docstring_and_the_project_name():

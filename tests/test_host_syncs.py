@@ -10,18 +10,13 @@ from pathlib import Path
 
 import pytest
 import torch
-from test_trainer import tiny_config, write_tiny_video
+from tiny_run import tiny_config
 
 from plnet_plugin.baseline.trainer import Trainer
 
 PACKAGE = str(Path(__file__).resolve().parents[1] / "plnet_plugin")
 #: the ways a tensor's values reach Python
 HOST_READS = ("item", "tolist", "cpu", "numpy", "__float__", "__int__", "__bool__", "__index__")
-
-
-@pytest.fixture(scope="module")
-def video(tmp_path_factory):
-    return write_tiny_video(tmp_path_factory.mktemp("video"))
 
 
 def count_host_reads(monkeypatch, host_side: torch.Tensor) -> list[tuple[str, str]]:

@@ -3,27 +3,17 @@ planar head, and errors that name what does not fit."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
+from md2_standin.networks import DepthDecoder as Monodepth2Decoder
+from tiny_run import tiny_config, weights
 
-from md2_standin.networks import DepthDecoder as Monodepth2Decoder  # noqa: E402
-from test_trainer import tiny_config, weights, write_tiny_video  # noqa: E402
-
-from plnet_plugin.baseline.checkpoint import CheckpointError, save_weights  # noqa: E402
-from plnet_plugin.baseline.decoder import DepthDecoder  # noqa: E402
-from plnet_plugin.baseline.encoder import ResnetEncoder  # noqa: E402
-from plnet_plugin.baseline.initialisation import monodepth2_names  # noqa: E402
-from plnet_plugin.baseline.trainer import Trainer  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def video(tmp_path_factory) -> Path:
-    return write_tiny_video(tmp_path_factory.mktemp("video"))
+from plnet_plugin.baseline.checkpoint import CheckpointError, save_weights
+from plnet_plugin.baseline.decoder import DepthDecoder
+from plnet_plugin.baseline.encoder import ResnetEncoder
+from plnet_plugin.baseline.initialisation import monodepth2_names
+from plnet_plugin.baseline.trainer import Trainer
 
 
 @pytest.fixture(scope="module")

@@ -2,26 +2,18 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
+from tiny_run import tiny_config, weights
 
-from test_trainer import tiny_config, weights, write_tiny_video  # noqa: E402
-
-from plnet_plugin.baseline.checkpoint import CheckpointError, save_weights  # noqa: E402
-from plnet_plugin.baseline.config import TrainConfig  # noqa: E402
-from plnet_plugin.baseline.trainer import Trainer  # noqa: E402
-from plnet_plugin.experiments import ablation  # noqa: E402
-from plnet_plugin.experiments.budget import AblationBudget  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def video(tmp_path_factory) -> Path:
-    return write_tiny_video(tmp_path_factory.mktemp("video"))
+from plnet_plugin.baseline.checkpoint import CheckpointError, save_weights
+from plnet_plugin.baseline.config import TrainConfig
+from plnet_plugin.baseline.trainer import Trainer
+from plnet_plugin.experiments import ablation
+from plnet_plugin.experiments.budget import AblationBudget
 
 
 @pytest.fixture(scope="module")

@@ -11,18 +11,13 @@ import pytest
 import torch
 from test_cli_errors import assert_one_line_error, run
 from test_train_safety import common
-from test_trainer import tiny_config, write_tiny_video
+from tiny_run import tiny_config
 
 from plnet_plugin import cli
 from plnet_plugin.baseline.checkpoint import CheckpointError, load_checkpoint
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.resume import RESUMABLE_FIELDS, truncate_metrics
 from plnet_plugin.baseline.trainer import Trainer
-
-
-@pytest.fixture(scope="module")
-def video(tmp_path_factory) -> Path:
-    return write_tiny_video(tmp_path_factory.mktemp("video"))
 
 
 def files_of(out: Path) -> dict:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 from test_cli_errors import run
-from test_trainer import HEIGHT, WIDTH, write_tiny_video
+from tiny_run import HEIGHT, WIDTH, write_tiny_video
 
 from plnet_plugin.baseline.checkpoint import load_checkpoint
 from plnet_plugin.baseline.hookspec import hookimpl

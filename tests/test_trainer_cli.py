@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from test_train_safety import wait_for_steps
-from test_trainer import HEIGHT, WIDTH, write_tiny_video
+from tiny_run import HEIGHT, WIDTH, write_tiny_video
 
 from plnet_plugin.baseline.checkpoint import load_checkpoint
 from plnet_plugin.baseline.cli import add_arguments
