@@ -9,6 +9,7 @@ import torch
 
 from tiny_run import tiny_config, weights
 
+from plnet_plugin.baseline import checkpoint, initialisation, motion_reference
 from plnet_plugin.baseline.checkpoint import CheckpointError, save_weights
 from plnet_plugin.baseline.config import TrainConfig
 from plnet_plugin.baseline.trainer import Trainer
@@ -54,6 +55,23 @@ def test_training_moves_the_run_and_its_pose_network_but_not_the_reference(tmp_p
     assert all(torch.equal(v, frozen[k]) for k, v in weights(run.motion_reference.model).items())
     moved = {k for k, v in weights(run.model).items() if not torch.equal(v, start[k])}
     assert any(k.startswith("pose.") for k in moved) and any(k.startswith("depth.") for k in moved)
+
+
+def test_the_reference_file_is_read_once(tmp_path, video, reference, monkeypatch):
+    reads = []
+    real = checkpoint.load_checkpoint
+
+    def counted(path, *args, **kwargs):
+        reads.append(Path(path))
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(checkpoint, "load_checkpoint", counted)
+    for module in (motion_reference, initialisation):
+        monkeypatch.setattr(module, "load_checkpoint", counted)
+    run = Trainer(tiny_config(tmp_path, video, pose_refine=1, motion_from=str(reference)))
+    assert reads.count(reference) == 1
+    stored = real(reference)["model"]
+    assert all(torch.equal(v, stored[k]) for k, v in run.motion_reference.model.state_dict().items())
 
 
 def test_depth_weights_need_the_pose_network_beside_them(tmp_path, video, reference):

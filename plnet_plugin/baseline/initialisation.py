@@ -85,9 +85,12 @@ def _depth_state(state: dict, origin: str) -> dict[str, torch.Tensor]:
     return {f"depth.{k}": v for k, v in tensors.items()}
 
 
-def read_init(path: str | Path) -> tuple[dict[str, torch.Tensor], dict | None, str]:
+def read_init(path: str | Path, loaded: dict | None = None) -> tuple[dict[str, torch.Tensor], dict | None, str]:
     """The weights of an ``--init`` source as ``SfMModel`` names, its stored config (None for a
     foreign state dict) and a short description of what it is.
+
+    ``loaded`` is the content of the file ``path``, where the caller has read it already (a
+    checkpoint is read once).
 
     Raises:
         CheckpointError: missing or unreadable file, or no depth-network weights in it.
@@ -102,7 +105,7 @@ def read_init(path: str | Path) -> tuple[dict[str, torch.Tensor], dict | None, s
         for file in files:
             state.update({k: v for k, v in load_checkpoint(file).items() if k not in MONODEPTH2_EXTRA})
         return _depth_state(state, f"--init {str(path)!r}"), None, "a Monodepth2 model folder"
-    ckpt = load_checkpoint(path)
+    ckpt = load_checkpoint(path) if loaded is None else loaded
     if isinstance(ckpt.get("model"), dict) and "config" in ckpt:
         kind = "a training checkpoint" if any(k.startswith("pose.") for k in ckpt["model"]) else "depth weights"
         return _depth_state(ckpt["model"], f"--init {str(path)!r}"), stored_config(ckpt["config"]), kind
@@ -183,15 +186,17 @@ def _check_meaning(stored: dict | None, config, origin: str, heads: bool, pose: 
                               "give the run the same values")
 
 
-def initialise(model: torch.nn.Module, config) -> list[str]:
+def initialise(model: torch.nn.Module, config, source: tuple | None = None) -> list[str]:
     """Load ``config.init`` (and ``config.init_pose``) into an ``SfMModel``; returns one line per
     part saying where its weights came from.
+
+    ``source`` is :func:`read_init`'s answer for ``config.init``, where the caller has it already.
 
     Raises:
         CheckpointError: a file that is missing or unreadable, or weights that do not fit.
     """
     notes = []
-    state, stored, kind = read_init(config.init)
+    state, stored, kind = read_init(config.init) if source is None else source
     origin = f"--init {config.init!r}"
     state = _convert_heads(state, model, origin)
     _check_meaning(stored, config, origin, heads=True, pose=False)
