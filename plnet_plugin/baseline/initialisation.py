@@ -186,17 +186,18 @@ def _check_meaning(stored: dict | None, config, origin: str, heads: bool, pose: 
                               "give the run the same values")
 
 
-def initialise(model: torch.nn.Module, config, source: tuple | None = None) -> list[str]:
+def initialise(model: torch.nn.Module, config, loaded: dict | None = None) -> list[str]:
     """Load ``config.init`` (and ``config.init_pose``) into an ``SfMModel``; returns one line per
     part saying where its weights came from.
 
-    ``source`` is :func:`read_init`'s answer for ``config.init``, where the caller has it already.
+    ``loaded`` is the content of the file ``config.init``, where the caller has read it already
+    (passed on to :func:`read_init`).
 
     Raises:
         CheckpointError: a file that is missing or unreadable, or weights that do not fit.
     """
     notes = []
-    state, stored, kind = read_init(config.init) if source is None else source
+    state, stored, kind = read_init(config.init, loaded)
     origin = f"--init {config.init!r}"
     state = _convert_heads(state, model, origin)
     _check_meaning(stored, config, origin, heads=True, pose=False)

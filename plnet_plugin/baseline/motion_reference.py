@@ -82,7 +82,7 @@ def load_motion_reference(config, pm) -> MotionReference:
             be in another length unit).
     """
     from plnet_plugin.baseline.config import TrainConfig
-    from plnet_plugin.baseline.initialisation import initialise, read_init
+    from plnet_plugin.baseline.initialisation import initialise
     from plnet_plugin.baseline.model import build_sfm_model
 
     path = Path(config.motion_from)
@@ -106,5 +106,5 @@ def load_motion_reference(config, pm) -> MotionReference:
     reference_config = dataclasses.replace(stored, pretrained=None, init=str(path),
                                            init_pose=None if has_pose else str(pose_file))
     model = build_sfm_model(reference_config, pm)
-    initialise(model, reference_config, source=read_init(path, loaded=ckpt))
+    initialise(model, reference_config, loaded=ckpt)
     return MotionReference(model, stored, config.pose_refine or 0)
