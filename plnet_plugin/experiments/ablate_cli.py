@@ -4,7 +4,7 @@ A thin command line over :func:`plnet_plugin.experiments.ablation.run_ablation`:
 :class:`~plnet_plugin.experiments.budget.AblationBudget`, the results go to ``--out`` (default
 ``benchmarks/results``) and the runs and data to ``--work``. Example::
 
-    plnet ablate --rows b f l --steps 1200 --prior-warmup 600 --seeds 0 1 --name ablation_selfsup
+    plnet ablate --rows b d e f l --seeds 0 1 2 --steps 1200 --prior-warmup 600 --pose net --name ablation_selfsup
     plnet ablate --camera handheld --pose gt --disparity-range 0.5 20 --prior-warmup 400 --steps 800 --seeds 0 1 2 3
 
 The first is the self-supervised ablation (pose network, walking camera; docs/self_supervised.md),
