@@ -41,7 +41,7 @@ import time
 from pathlib import Path
 
 from plnet_plugin.arguments import int_at_least
-from plnet_plugin.experiments.ablation import row_config
+from plnet_plugin.experiments.ablation import row_config, run_folder_name
 from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table, relative_change, result_rows
 from plnet_plugin.experiments.runs import (evaluate_checkpoint, prepare_data, recorded_command, train_config,
@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     data = prepare_data(args.work / "data", budget, args.progress)
     labels = args.work / "pseudo_labels"
     start = train_run(row_config("b", args.start_seed, budget, data,
-                                 args.work / "runs" / f"b_seed{args.start_seed}", args.progress),
+                                 args.work / "runs" / run_folder_name("b", args.start_seed, budget), args.progress),
                       keep_pose=args.pose == "start" or args.motion == "start")
     tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity",
                                pose_refine=args.pose_refine)

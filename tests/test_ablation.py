@@ -203,6 +203,56 @@ def test_planar_param_reaches_the_planar_rows_and_brings_its_own_bounds_and_star
         AblationBudget(planar_param="normals")
 
 
+def test_prior_scale_multiplies_the_priors_of_every_row_that_has_them_and_nothing_else(tmp_path):
+    """--prior-scale S: L_cos (the planar smoothness), L_pc and L_lc times S; L_ds of the disparity
+    rows, the photometric loss and the rows without priors stay as they are."""
+    plain, scaled = AblationBudget(steps=7), AblationBudget(steps=7, prior_scale=0.25)
+    for row in ROWS:
+        a = ablation.row_config(row, 0, plain, tmp_path, tmp_path / "a", progress=False)
+        b = ablation.row_config(row, 0, scaled, tmp_path, tmp_path / "b", progress=False)
+        assert (b.w_pc, b.w_lc) == (0.25 * a.w_pc, 0.25 * a.w_lc), row
+        assert b.w_smooth == (0.25 * a.w_smooth if a.smoothness == "planar" else a.w_smooth), row
+        assert (b.head, b.smoothness, b.photometric, b.prior_warmup) == (a.head, a.smoothness, a.photometric,
+                                                                         a.prior_warmup), row
+    assert ablation.row_config("l", 0, scaled, tmp_path, tmp_path / "l", progress=False).w_smooth == pytest.approx(0.05)
+    with pytest.raises(ValueError, match="prior_scale"):
+        AblationBudget(prior_scale=0.0)
+
+
+def test_variants_keep_run_folders_of_their_own_so_one_work_holds_them_all(tmp_path, monkeypatch):
+    """A head or prior variant trained in the WORK of the paper's settings gets other folders (only
+    on the rows it changes), so it neither retrains nor overwrites the runs already there."""
+    import torch
+
+    from plnet_plugin.baseline.checkpoint import save_checkpoint
+
+    paper = AblationBudget(steps=7)
+    variant = AblationBudget(steps=7, planar_param="disparity", prior_scale=0.5)
+    moved = AblationBudget(steps=7, motion_row="b", planar_init_depth=3.0)
+    names = {row: (ablation.run_folder_name(row, 1, paper), ablation.run_folder_name(row, 1, variant),
+                   ablation.run_folder_name(row, 1, moved)) for row in ("b", "d", "e", "l")}
+    assert names == {"b": ("b_seed1", "b_seed1", "b_seed1_motion_b"),
+                     "d": ("d_seed1", "d_seed1_priors-x0.5", "d_seed1_motion_b"),
+                     "e": ("e_seed1", "e_seed1_planar-disparity", "e_seed1_planar-init3_motion_b"),
+                     "l": ("l_seed1", "l_seed1_planar-disparity_priors-x0.5", "l_seed1_planar-init3_motion_b")}
+    trained = []
+
+    class Recorder:
+        def __init__(self, config, resume=None, overwrite=False):
+            self.config = config
+            trained.append(Path(config.out).name)
+
+        def train(self):
+            save_checkpoint({"step": 7, "config": self.config.to_dict(), "model": {"depth.w": torch.ones(1)}},
+                            Path(self.config.out) / "checkpoints" / "last.pt")
+
+    monkeypatch.setattr("plnet_plugin.baseline.trainer.Trainer", Recorder)
+    for budget in (paper, variant, paper):
+        out = tmp_path / "runs" / ablation.run_folder_name("l", 0, budget)
+        runs.train_run(ablation.row_config("l", 0, budget, tmp_path, out, progress=False))
+    assert trained == ["l_seed0", "l_seed0_planar-disparity_priors-x0.5"]  # the paper's run was reused, not retrained
+
+
 def test_finetune_arms_start_from_the_start_weights_with_their_rows(tmp_path):
     """benchmarks/finetune_priors.py: control is (b), d adds L_pc and L_lc to the disparity head,
     planar is row (l) on the disparity-parameterised planar head; all start from the same file and
@@ -277,7 +327,9 @@ def test_plnet_ablate_records_the_command_as_typed_with_placeholders_for_its_fol
     assert cli.main(["ablate", "--steps", "3", "--camera", "handheld", "--no-normalise-depth",
                      "--pose-translation-scale", "0.01", "--pose-refine", "0", "--name", "ablation_selfsup",
                      "--work", str(tmp_path / "w"), "--out", str(tmp_path / "w" / "out")]) == 0
-    (budget, rows, command, note, name), second = calls
+    assert cli.main(["ablate", "--steps", "3", "--planar-param", "disparity", "--prior-scale", "0.25"]) == 0
+    (budget, rows, command, note, name), second, third = calls
+    assert (third[0].prior_scale, third[0].planar_param, budget.prior_scale) == (0.25, "disparity", 1.0)
     assert second[2].endswith("--name ablation_selfsup --work WORK --out OUT") and str(tmp_path) not in second[2]
     assert command == "plnet ablate --steps 3 --rows b l --note 'two words' --no-progress"
     assert (budget.steps, rows, note, name, budget.camera) == (3, ("b", "l"), "two words", "ablation_synthetic", "walk")

@@ -28,7 +28,7 @@ POSE_PATH = ("normalise_depth", "pose_translation_scale", "pose_refine")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from plnet_plugin.arguments import device, int_at_least, output_dir
+    from plnet_plugin.arguments import device, int_at_least, output_dir, positive_float
 
     defaults = AblationBudget()
     parser.add_argument("--out", type=output_dir, default=Path("benchmarks/results"), help="where the results go")
@@ -44,6 +44,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(0 = the paper: on from the start)")
     parser.add_argument("--plugin", dest="plugins", action="append", default=[],
                         help="extra plugin module for every run (repeatable), e.g. gt_prior_labels (default: none)")
+    parser.add_argument("--prior-scale", type=positive_float, default=defaults.prior_scale,
+                        help="multiply the weights of PLNet's priors (L_cos on the planar head, L_pc, L_lc) in every "
+                             "row that has them (default 1: the paper's 0.2, 2.0, 0.5); such runs keep folders of "
+                             "their own in WORK")
     add_config_arguments(parser, POSE_PATH)
     parser.add_argument("--motion-row", choices=list(ROWS), default=None,
                         help="warp every run with the frozen motion of this row's run of the same seed (trained first "
@@ -62,7 +66,7 @@ def main(args: argparse.Namespace) -> int:
 
     budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
                             device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
-                            motion_row=args.motion_row,
+                            motion_row=args.motion_row, prior_scale=args.prior_scale,
                             **{name: getattr(args, name, None) for name in POSE_PATH})
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
                           recorded_command(getattr(args, "command_line", ""), WORK=args.work, OUT=args.out),

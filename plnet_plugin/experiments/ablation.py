@@ -32,8 +32,10 @@ from plnet_plugin.experiments.rows import (
     ROW_LABELS,
     ROWS,
     ablation_table,
+    has_priors,
     relative_change,
     result_rows,
+    row_overrides,
 )
 from plnet_plugin.experiments.runs import (
     evaluate_checkpoint,
@@ -45,12 +47,44 @@ from plnet_plugin.experiments.runs import (
 )
 
 
+def run_folder_name(row: str, seed: int, budget: AblationBudget) -> str:
+    """The run folder of row ``row``, seed ``seed`` under ``budget``: ``ROW_seedS``, then a tag for
+    each variant setting that differs from :class:`AblationBudget`'s default and changes this row's
+    run, so that variants trained in one WORK keep their own runs:
+
+    - ``_planar-disparity`` for ``planar_param="disparity"``, ``_planar-bounds`` for
+      ``planar_bounds`` and ``_planar-initD`` for ``planar_init_depth=D``, on the planar rows;
+    - ``_priors-xS`` for ``prior_scale=S``, on the rows with priors;
+    - ``_motion_R`` for ``motion_row=R``, on every row.
+
+    Example:
+        >>> budget = AblationBudget(planar_param="disparity", prior_scale=0.25)
+        >>> run_folder_name("l", 0, budget), run_folder_name("e", 1, budget), run_folder_name("b", 2, budget)
+        ('l_seed0_planar-disparity_priors-x0.25', 'e_seed1_planar-disparity', 'b_seed2')
+    """
+    default = AblationBudget()
+    tags = []
+    if ROWS[row]["head"] == "planar":
+        if budget.planar_param != default.planar_param:
+            tags.append(f"planar-{budget.planar_param}")
+        if budget.planar_bounds != default.planar_bounds:
+            tags.append("planar-bounds" if budget.planar_bounds else "planar-no-bounds")
+        if budget.planar_init_depth != default.planar_init_depth:
+            tags.append(f"planar-init{budget.planar_init_depth:g}")
+    if has_priors(row) and budget.prior_scale != default.prior_scale:
+        tags.append(f"priors-x{budget.prior_scale:g}")
+    if budget.motion_row is not None:
+        tags.append(f"motion_{budget.motion_row}")
+    return "_".join((f"{row}_seed{seed}", *tags))
+
+
 def row_config(row: str, seed: int, budget: AblationBudget, data: Path, out: Path, progress: bool = True,
                motion_from: Path | None = None):
     """The resolved TrainConfig of Table 3 row ``row`` trained with ``seed`` under ``budget``
-    (its ``prior_warmup`` and ``plugins`` included), run folder ``out``, warped with the motion
-    of the frozen run ``motion_from`` where one is given."""
-    overrides = {**ROWS[row], **({} if motion_from is None else {"motion_from": str(motion_from)})}
+    (its ``prior_warmup``, ``prior_scale`` and ``plugins`` included), run folder ``out``, warped
+    with the motion of the frozen run ``motion_from`` where one is given."""
+    overrides = {**row_overrides(row, budget.prior_scale),
+                 **({} if motion_from is None else {"motion_from": str(motion_from)})}
     return train_config(overrides, seed, budget, data, out, progress, prior_warmup=budget.prior_warmup,
                         plugins=budget.plugins)
 
@@ -58,9 +92,8 @@ def row_config(row: str, seed: int, budget: AblationBudget, data: Path, out: Pat
 def motion_reference_run(budget: AblationBudget, seed: int, data: Path, work: Path, progress: bool = True) -> Path:
     """The weights of ``budget.motion_row``'s run of ``seed`` (its own motion, kept with its pose
     network), trained first where WORK lacks it."""
-    row = budget.motion_row
-    config = row_config(row, seed, dataclasses.replace(budget, motion_row=None), data, work / "runs" / f"{row}_seed{seed}",
-                        progress)
+    row, own = budget.motion_row, dataclasses.replace(budget, motion_row=None)
+    config = row_config(row, seed, own, data, work / "runs" / run_folder_name(row, seed, own), progress)
     return train_run(config, keep_pose=True)
 
 
@@ -88,10 +121,9 @@ def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str,
     results.extend(result_rows(reference, row=REFERENCE_ROW, seed=None))
     for seed in budget.seeds:
         motion_from = None if budget.motion_row is None else motion_reference_run(budget, seed, data, work, progress)
-        suffix = "" if budget.motion_row is None else f"_motion_{budget.motion_row}"
         for row in rows:
             start = time.perf_counter()
-            config = row_config(row, seed, budget, data, work / "runs" / f"{row}_seed{seed}{suffix}", progress,
+            config = row_config(row, seed, budget, data, work / "runs" / run_folder_name(row, seed, budget), progress,
                                 motion_from)
             checkpoint = train_run(config)
             evaluation = evaluate_checkpoint(checkpoint, data, budget, progress, examples=1,

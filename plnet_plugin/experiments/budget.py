@@ -108,6 +108,9 @@ class AblationBudget:
             (``TrainConfig.motion_from``; :mod:`~plnet_plugin.baseline.motion_reference`), so all
             rows warp with one motion the priors cannot move; runs in ``ROW_seedS_motion_R``
             (None: every run its own motion). Needs ``pose="net"``.
+        prior_scale: the weights of PLNet's priors in every row that has them (L_cos on the planar
+            head, L_pc, L_lc) times this factor (1: the paper's 0.2, 2.0 and 0.5; L_ds and the
+            photometric loss keep theirs; :func:`~plnet_plugin.experiments.rows.row_overrides`).
         plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
             ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
             L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
@@ -139,9 +142,13 @@ class AblationBudget:
     planar_init_depth: float | None = None
     planar_param: str = "coefficients"
     motion_row: str | None = None
+    prior_scale: float = 1.0
 
     def __post_init__(self) -> None:
         check_budget(self)
+        if not self.prior_scale > 0:
+            raise ValueError(f"prior_scale must be > 0 (rows without priors are rows b and e), got {self.prior_scale!r}")
+        self.prior_scale = float(self.prior_scale)
         if self.motion_row is not None and self.pose != "net":
             raise ValueError(f"motion_row gives the runs a trained pose network's motion; it needs pose='net', "
                              f"got {self.pose!r}")

@@ -17,6 +17,7 @@ l     L_pe + L_cos + L_pc + L_lc (PLNet)           + w_pc 2.0, w_lc 0.5
 ====  ===========================================  ==========================================
 
 A reference row ``const``, a constant depth map, is evaluated beside the trained rows.
+:func:`row_overrides` scales PLNet's prior weights of a row (``--prior-scale``).
 """
 
 from __future__ import annotations
@@ -35,6 +36,32 @@ ROWS: dict[str, dict] = {
     "j": {"head": "planar", "smoothness": "planar", "w_smooth": 0.2, "w_pc": 0.0, "w_lc": 0.5},
     "l": {"head": "planar", "smoothness": "planar", "w_smooth": 0.2, "w_pc": 2.0, "w_lc": 0.5},
 }
+
+#: the override keys of PLNet's prior weights that ``prior_scale`` multiplies (``w_smooth`` only
+#: where it weighs L_cos, ``smoothness="planar"``; L_ds of the disparity rows is the baseline's own)
+PRIOR_WEIGHTS = ("w_pc", "w_lc")
+
+
+def row_overrides(row: str, prior_scale: float = 1.0) -> dict:
+    """``ROWS[row]`` with the weights of PLNet's priors (L_cos on the planar head, L_pc, L_lc) times
+    ``prior_scale``; the photometric loss and (b)/(d)'s L_ds keep their weights.
+
+    Example:
+        >>> row_overrides("l", 0.25)["w_smooth"], row_overrides("l", 0.25)["w_pc"], row_overrides("d", 0.5)["w_smooth"]
+        (0.05, 0.5, 0.001)
+    """
+    overrides = dict(ROWS[row])
+    scaled = (*PRIOR_WEIGHTS, "w_smooth") if overrides["smoothness"] == "planar" else PRIOR_WEIGHTS
+    for key in scaled:
+        overrides[key] = overrides[key] * prior_scale
+    return overrides
+
+
+def has_priors(row: str) -> bool:
+    """Whether Table 3 row ``row`` has any of PLNet's prior terms (L_cos, L_pc or L_lc)."""
+    overrides = ROWS[row]
+    return bool(overrides["w_pc"] or overrides["w_lc"] or (overrides["smoothness"] == "planar" and overrides["w_smooth"]))
+
 
 #: Table 3's "Methods" column
 ROW_LABELS: dict[str, str] = {
