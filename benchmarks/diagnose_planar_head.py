@@ -1,8 +1,12 @@
 """What trained runs predict on the synthetic test split: depth spread and the planar head's c~.
 
-For each run folder (``<run>/checkpoints/last.pt``) this evaluates every ``--every``-th test image
-of a synthetic root and reports AbsRel (per-image median scaling), the standard deviation of log
-depth per image (prediction and ground truth), and, for the planar head, the median |c~| and the
+For each run folder (its ``model.pt``, the weights a finished ``plnet ablate`` run keeps, or else
+``checkpoints/last.pt``) this evaluates every ``--every``-th test image of a synthetic root and
+reports AbsRel (per-image median scaling), the standard deviation of log depth per image
+(prediction and ground truth), the depth contrast (per image, the least-squares slope of the
+predicted log depth against the true log depth: 1 when the prediction spans the room's depth as
+the truth does, 0 for a constant map, below 1 when it is squeezed towards one depth; mean over the
+images), and, for the planar head, the median |c~| and the
 quantiles of cos(c~, p). c~ is the raw 3-channel output and p the pixel's ray. Eq. 8 gives
 inverse depth |c~| |p| (1 + cos): a fronto-parallel plane needs c~ along the ray (cos = 1), and a
 plane seen at a grazing angle needs a large c~ nearly opposite to it (cos -> -1). Prints a table
@@ -34,8 +38,24 @@ def split_batch(root: Path, split: str, height: int, width: int, every: int) -> 
     return batch
 
 
+def depth_contrast(depth: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Per image (B,), the least-squares slope of log ``depth`` against log ``gt`` over ``valid``
+    (all (B, 1, H, W)): cov(log d, log g) / var(log g)."""
+    weight = valid.to(depth.dtype)
+    count = weight.sum((1, 2, 3))
+    log_d, log_g = depth.clamp_min(1e-6).log(), gt.clamp_min(1e-6).log()
+    centred_d = log_d - (log_d * weight).sum((1, 2, 3), keepdim=True) / count.view(-1, 1, 1, 1)
+    centred_g = log_g - (log_g * weight).sum((1, 2, 3), keepdim=True) / count.view(-1, 1, 1, 1)
+    return (centred_d * centred_g * weight).sum((1, 2, 3)) / (centred_g.square() * weight).sum((1, 2, 3))
+
+
+def run_weights(run: Path) -> Path:
+    """The weights of a run folder: ``model.pt`` where it has one, else ``checkpoints/last.pt``."""
+    return run / "model.pt" if (run / "model.pt").is_file() else run / "checkpoints" / "last.pt"
+
+
 def diagnose(run: Path, batch: dict) -> dict:
-    model, _ = load_depth_model(run / "checkpoints" / "last.pt", map_location="cpu")
+    model, _ = load_depth_model(run_weights(run), map_location="cpu")
     model.eval()
     with torch.no_grad():
         out = model(batch["color"], batch["K"])[0]
@@ -45,7 +65,8 @@ def diagnose(run: Path, batch: dict) -> dict:
     rel = ((depth * scale - gt).abs() / gt.clamp_min(1e-6)).where(valid, torch.nan)
     row = {"run": str(run), "abs_rel": float(rel.nanmean(dim=(1, 2, 3)).mean()),
            "log_depth_std": float(torch.stack([d[v].log().std() for d, v in zip(depth, valid)]).mean()),
-           "gt_log_depth_std": float(torch.stack([g[v].log().std() for g, v in zip(gt, valid)]).mean())}
+           "gt_log_depth_std": float(torch.stack([g[v].log().std() for g, v in zip(gt, valid)]).mean()),
+           "depth_contrast": float(depth_contrast(depth, gt, valid).mean())}
     if "raw" in out:
         raw = out["raw"]
         rays = pixel_rays(batch["K"].to(raw.dtype), *raw.shape[-2:])
@@ -59,7 +80,7 @@ def diagnose(run: Path, batch: dict) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("runs", type=Path, nargs="+", help="run folders with checkpoints/last.pt")
+    parser.add_argument("runs", type=Path, nargs="+", help="run folders with model.pt or checkpoints/last.pt")
     parser.add_argument("--data", type=Path, required=True, help="synthetic root with a test split")
     parser.add_argument("--height", type=int, default=96)
     parser.add_argument("--width", type=int, default=128)
@@ -68,12 +89,12 @@ def main() -> None:
     args = parser.parse_args()
     batch = split_batch(args.data, "test", args.height, args.width, args.every)
     rows = [diagnose(run, batch) for run in args.runs]
-    print(f"{'run':>24} {'AbsRel':>7} {'log-depth std':>13} {'(gt)':>6} {'|c~| med':>8} {'cos q10/50/90':>16} {'cos<0':>6}")
+    print(f"{'run':>24} {'AbsRel':>7} {'log-depth std':>13} {'(gt)':>6} {'contrast':>8} {'|c~| med':>8} {'cos q10/50/90':>16} {'cos<0':>6}")
     for r in rows:
         planar = (f"{r['raw_norm_median']:>8.3f} {r['cos_q10']:>5.2f}/{r['cos_median']:.2f}/{r['cos_q90']:.2f} "
                   f"{r['cos_negative_share']:>6.3f}") if "cos_median" in r else f"{'-':>8} {'-':>16} {'-':>6}"
         name = "/".join(Path(r["run"]).parts[-3:])
-        print(f"{name:>24} {r['abs_rel']:>7.4f} {r['log_depth_std']:>13.3f} {r['gt_log_depth_std']:>6.3f} {planar}")
+        print(f"{name:>24} {r['abs_rel']:>7.4f} {r['log_depth_std']:>13.3f} {r['gt_log_depth_std']:>6.3f} {r['depth_contrast']:>8.3f} {planar}")
     report = {"rows": rows, "images": int(batch["color"].shape[0]), "data": str(args.data),
               "resolution": [args.height, args.width], "command": "python benchmarks/diagnose_planar_head.py "
               + " ".join(str(r) for r in args.runs) + f" --data {args.data} --every {args.every}"}
