@@ -165,6 +165,8 @@ class PLNetPriors(nn.Module):
         scales: decoder scales to apply the priors at (PLNet trains scale 0 only).
         normalize: divide camera points by each image's mean depth in L_pc and L_lc (True, as
             the reference code).
+        hold_depth_contrast: L_pc and L_lc cannot squeeze the image's depth contrast
+            (:func:`~plnet_plugin.losses.point_sets.hold_depth_contrast`; False, the paper's).
         extract_labels: when the batch has no label maps, compute them from ``batch["image"]``
             with :class:`~plnet_plugin.priors.sampler.PriorMaskSampler` (superpixels and LSD
             lines, on the CPU, ~0.1-0.5 s per image). False (default): missing labels are an error.
@@ -223,6 +225,7 @@ class PLNetPriors(nn.Module):
         extract_labels: bool = False,
         warmup_steps: int = 0,
         seed: int = 0,
+        hold_depth_contrast: bool = False,
     ) -> None:
         super().__init__()
         if not isinstance(weights, PriorWeights):
@@ -239,6 +242,7 @@ class PLNetPriors(nn.Module):
         self.num_line_sets = int(num_line_sets)
         self.scales = scales
         self.normalize = normalize
+        self.hold_depth_contrast = bool(hold_depth_contrast)
         self.extract_labels = extract_labels
         self.warmup_steps = int(warmup_steps)
         self.seed = int(seed)
@@ -341,11 +345,11 @@ class PLNetPriors(nn.Module):
         terms = {}
         if self.weights.pc > 0:
             terms["pc"] = ramp * self.weights.pc * plane_consistency(
-                points, normalize=self.normalize, keysets=keysets["plane"]
+                points, normalize=self.normalize, keysets=keysets["plane"], hold_contrast=self.hold_depth_contrast
             )
         if self.weights.lc > 0:
             terms["lc"] = ramp * self.weights.lc * line_consistency(
-                points, normalize=self.normalize, keysets=keysets["line"]
+                points, normalize=self.normalize, keysets=keysets["line"], hold_contrast=self.hold_depth_contrast
             )
         return terms
 

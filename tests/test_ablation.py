@@ -235,6 +235,11 @@ def test_variants_keep_run_folders_of_their_own_so_one_work_holds_them_all(tmp_p
                      "d": ("d_seed1", "d_seed1_priors-x0.5", "d_seed1_motion_b"),
                      "e": ("e_seed1", "e_seed1_planar-disparity", "e_seed1_planar-init3_motion_b"),
                      "l": ("l_seed1", "l_seed1_planar-disparity_priors-x0.5", "l_seed1_planar-init3_motion_b")}
+    held = AblationBudget(steps=7, hold_depth_contrast=True)
+    assert {row: (ablation.run_folder_name(row, 0, held),
+                  ablation.row_config(row, 0, held, tmp_path, tmp_path / row, progress=False).hold_depth_contrast)
+            for row in ("b", "d", "f", "l")} == {"b": ("b_seed0", False), "d": ("d_seed0_hold-contrast", True),
+                                                 "f": ("f_seed0", False), "l": ("l_seed0_hold-contrast", True)}
     trained = []
 
     class Recorder:

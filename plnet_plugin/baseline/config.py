@@ -130,6 +130,9 @@ class TrainConfig:
     prior_warmup: int | None = _opt(None, "steps over which w_pc and w_lc ramp linearly up from 0 (0 = on from the "
                                           "start, the paper; dataset preset: synthetic 600, nyu/folder 0; "
                                           "with --init 0, as fine-tuning a trained depth takes)")
+    hold_depth_contrast: bool = _opt(False, "L_pc and L_lc get no gradient that squeezes or stretches each image's "
+                                            "log depth about its mean, so they can reshape the depth map but not "
+                                            "flatten it towards one depth (off: the paper)")
     num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
     prior_cache: bool = _opt(True, "read the prior label maps cached by plnet priors (missing ones are computed, "

@@ -48,6 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="multiply the weights of PLNet's priors (L_cos on the planar head, L_pc, L_lc) in every "
                              "row that has them (default 1: the paper's 0.2, 2.0, 0.5); such runs keep folders of "
                              "their own in WORK")
+    parser.add_argument("--hold-depth-contrast", action="store_true",
+                        help="L_pc and L_lc cannot squeeze each image's depth contrast in the rows that have them "
+                             "(TrainConfig.hold_depth_contrast; default off: the paper); such runs keep folders of "
+                             "their own in WORK")
     add_config_arguments(parser, POSE_PATH)
     parser.add_argument("--motion-row", choices=list(ROWS), default=None,
                         help="warp every run with the frozen motion of this row's run of the same seed (trained first "
@@ -67,6 +71,7 @@ def main(args: argparse.Namespace) -> int:
     budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
                             device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
                             motion_row=args.motion_row, prior_scale=args.prior_scale,
+                            hold_depth_contrast=args.hold_depth_contrast,
                             **{name: getattr(args, name, None) for name in POSE_PATH})
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
                           recorded_command(getattr(args, "command_line", ""), WORK=args.work, OUT=args.out),

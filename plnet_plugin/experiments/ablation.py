@@ -55,6 +55,7 @@ def run_folder_name(row: str, seed: int, budget: AblationBudget) -> str:
     - ``_planar-disparity`` for ``planar_param="disparity"``, ``_planar-bounds`` for
       ``planar_bounds`` and ``_planar-initD`` for ``planar_init_depth=D``, on the planar rows;
     - ``_priors-xS`` for ``prior_scale=S``, on the rows with priors;
+    - ``_hold-contrast`` for ``hold_depth_contrast``, on the rows with L_pc or L_lc;
     - ``_motion_R`` for ``motion_row=R``, on every row.
 
     Example:
@@ -73,6 +74,8 @@ def run_folder_name(row: str, seed: int, budget: AblationBudget) -> str:
             tags.append(f"planar-init{budget.planar_init_depth:g}")
     if has_priors(row) and budget.prior_scale != default.prior_scale:
         tags.append(f"priors-x{budget.prior_scale:g}")
+    if budget.hold_depth_contrast and (ROWS[row]["w_pc"] or ROWS[row]["w_lc"]):
+        tags.append("hold-contrast")
     if budget.motion_row is not None:
         tags.append(f"motion_{budget.motion_row}")
     return "_".join((f"{row}_seed{seed}", *tags))

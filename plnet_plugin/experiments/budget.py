@@ -111,6 +111,8 @@ class AblationBudget:
         prior_scale: the weights of PLNet's priors in every row that has them (L_cos on the planar
             head, L_pc, L_lc) times this factor (1: the paper's 0.2, 2.0 and 0.5; L_ds and the
             photometric loss keep theirs; :func:`~plnet_plugin.experiments.rows.row_overrides`).
+        hold_depth_contrast: ``TrainConfig.hold_depth_contrast`` of the rows with L_pc or L_lc:
+            those terms cannot squeeze the depth contrast (default off: the paper).
         plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
             ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
             L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
@@ -143,6 +145,7 @@ class AblationBudget:
     planar_param: str = "coefficients"
     motion_row: str | None = None
     prior_scale: float = 1.0
+    hold_depth_contrast: bool = False
 
     def __post_init__(self) -> None:
         check_budget(self)

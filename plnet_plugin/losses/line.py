@@ -21,6 +21,7 @@ def line_consistency(
     normalize: bool = True,
     generator: torch.Generator | None = None,
     keysets: Keysets | None = None,
+    hold_contrast: bool = False,
 ) -> torch.Tensor:
     """Line consistency L_lc: mean |EF x EG| of 3-point sets on line-segment supports (Eq. 10).
 
@@ -35,6 +36,9 @@ def line_consistency(
         normalize: divide points by each image's mean depth first (default True, as the reference).
         generator: ``torch.Generator`` on the points' device for reproducible sets.
         keysets: precomputed ``(idx (B, S, 3), valid (B,))`` from ``sample_point_sets``.
+        hold_contrast: pass the points through
+            :func:`~plnet_plugin.losses.point_sets.hold_depth_contrast` first (default False, the
+            paper's): the term can then reshape the depth map but not squeeze its contrast.
 
     Returns:
         Scalar tensor, float32 at least (float16 / bfloat16 points are upcast before the products);
@@ -48,7 +52,8 @@ def line_consistency(
         >>> float(line_consistency(pp.backproject(depth, rays), labels)) < 1e-6   # its 3-D points are collinear
         True
     """
-    return point_set_loss(points, labels, triangle_area2, LINE_SET_SIZE, num_sets, normalize, generator, keysets)
+    return point_set_loss(points, labels, triangle_area2, LINE_SET_SIZE, num_sets, normalize, generator, keysets,
+                          hold_contrast)
 
 
 class LineConsistency(PointSetLoss):
@@ -57,6 +62,7 @@ class LineConsistency(PointSetLoss):
     Args:
         num_sets: sets per image, N_l (default 128).
         normalize: divide points by the per-image mean depth (default True).
+        hold_contrast: hold the depth contrast (default False; see the function).
 
     Example:
         >>> loss = LineConsistency(num_sets=32, normalize=False)

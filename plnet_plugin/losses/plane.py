@@ -21,6 +21,7 @@ def plane_consistency(
     normalize: bool = True,
     generator: torch.Generator | None = None,
     keysets: Keysets | None = None,
+    hold_contrast: bool = False,
 ) -> torch.Tensor:
     """Plane consistency L_pc: mean |AB x AC . AD| of 4-point sets inside pseudo-planes (Eq. 9).
 
@@ -37,6 +38,9 @@ def plane_consistency(
             reference code does; makes the loss invariant to the global scale).
         generator: ``torch.Generator`` on the points' device for reproducible sets.
         keysets: precomputed ``(idx (B, S, 4), valid (B,))`` from ``sample_point_sets``.
+        hold_contrast: pass the points through
+            :func:`~plnet_plugin.losses.point_sets.hold_depth_contrast` first (default False, the
+            paper's): the term can then reshape the depth map but not squeeze its contrast.
 
     Returns:
         Scalar tensor, float32 at least (float16 / bfloat16 points are upcast before the products);
@@ -50,7 +54,8 @@ def plane_consistency(
         >>> float(plane_consistency(flat, labels)) < 1e-6
         True
     """
-    return point_set_loss(points, labels, tetrahedron_volume6, PLANE_SET_SIZE, num_sets, normalize, generator, keysets)
+    return point_set_loss(points, labels, tetrahedron_volume6, PLANE_SET_SIZE, num_sets, normalize, generator, keysets,
+                          hold_contrast)
 
 
 class PlaneConsistency(PointSetLoss):
@@ -59,6 +64,7 @@ class PlaneConsistency(PointSetLoss):
     Args:
         num_sets: sets per image, N_p (default 512).
         normalize: divide points by the per-image mean depth (default True).
+        hold_contrast: hold the depth contrast (default False; see the function).
 
     Example:
         >>> loss = PlaneConsistency(num_sets=64, normalize=False)
