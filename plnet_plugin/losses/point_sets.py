@@ -27,7 +27,7 @@ def hold_depth_contrast(points: torch.Tensor) -> torch.Tensor:
     the image's mean (c -> a c), along which the result stays constant, so the gradient there is 0.
     A consistency term is zero on any plane, the fronto-parallel one included, so without this its
     cheapest descent squeezes the image's depth towards one depth; with it, only the shape of the
-    depth map can move (docs/priors.md).
+    depth map can move (measured in docs/self_supervised.md, section 5).
 
     Example:
         >>> import torch
