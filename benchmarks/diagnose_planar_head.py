@@ -42,10 +42,11 @@ def depth_contrast(depth: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -
     """Per image (B,), the least-squares slope of log ``depth`` against log ``gt`` over ``valid``
     (all (B, 1, H, W)): cov(log d, log g) / var(log g)."""
     weight = valid.to(depth.dtype)
-    count = weight.sum((1, 2, 3))
-    log_d, log_g = depth.clamp_min(1e-6).log(), gt.clamp_min(1e-6).log()
-    centred_d = log_d - (log_d * weight).sum((1, 2, 3), keepdim=True) / count.view(-1, 1, 1, 1)
-    centred_g = log_g - (log_g * weight).sum((1, 2, 3), keepdim=True) / count.view(-1, 1, 1, 1)
+    count = weight.sum((1, 2, 3), keepdim=True)
+    centred_d, centred_g = (
+        log - (log * weight).sum((1, 2, 3), keepdim=True) / count
+        for log in (depth.clamp_min(1e-6).log(), gt.clamp_min(1e-6).log())
+    )
     return (centred_d * centred_g * weight).sum((1, 2, 3)) / (centred_g.square() * weight).sum((1, 2, 3))
 
 
