@@ -28,11 +28,13 @@ from plnet_plugin.data.sequence import SyntheticIndoor
 from plnet_plugin.geometry import pixel_rays
 
 
-def split_batch(root: Path, split: str, height: int, width: int, every: int) -> dict:
-    """Colour, K, depth and room name of every ``every``-th frame of one split of a synthetic root."""
+def split_batch(root: Path, split: str, height: int, width: int, every: int,
+                keys: tuple[str, ...] = ("color", "K", "depth_gt")) -> dict:
+    """``keys`` (colour, K and depth by default) and room name of every ``every``-th frame of one
+    split of a synthetic root."""
     dataset = SyntheticIndoor(root, split, height=height, width=width, frames=1)
     samples = [dataset[i] for i in range(0, len(dataset), every)]
-    batch = torch.utils.data.default_collate([{k: s[k] for k in ("color", "K", "depth_gt")} for s in samples])
+    batch = torch.utils.data.default_collate([{k: s[k] for k in keys} for s in samples])
     batch["color"] = batch["color"][:, 0] if batch["color"].ndim == 5 else batch["color"]
     batch["room"] = [Path(s["image_path"]).parts[-3] for s in samples]
     return batch

@@ -23,9 +23,8 @@ from pathlib import Path
 
 import torch
 
-from diagnose_planar_head import run_weights
+from diagnose_planar_head import run_weights, split_batch
 from plnet_plugin.baseline.checkpoint import load_depth_model
-from plnet_plugin.data.sequence import SyntheticIndoor
 from plnet_plugin.geometry import backproject, pixel_rays
 from plnet_plugin.losses.line import triangle_area2
 from plnet_plugin.losses.plane import tetrahedron_volume6
@@ -69,15 +68,6 @@ def contrast_response(depth: torch.Tensor, rays: torch.Tensor, keysets, term: st
     return {"value": float(value.detach()), "elasticity": float(slope / value.detach())} | ratios
 
 
-def load_test_split(root: Path, height: int, width: int, every: int) -> dict:
-    """Colour, K, true depth and exact plane and line instances of every ``every``-th test frame."""
-    dataset = SyntheticIndoor(root, "test", height=height, width=width, frames=1)
-    samples = [dataset[i] for i in range(0, len(dataset), every)]
-    batch = {k: torch.stack([s[k] for s in samples]) for k in ("color", "K", "depth_gt", "plane_gt", "line_gt")}
-    batch["color"] = batch["color"][:, 0] if batch["color"].ndim == 5 else batch["color"]
-    return batch
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", type=Path, nargs="*", help="run folders with model.pt or checkpoints/last.pt")
@@ -89,7 +79,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/prior_squeeze.json"))
     args = parser.parse_args()
-    batch = load_test_split(args.data, args.height, args.width, args.every)
+    batch = split_batch(args.data, "test", args.height, args.width, args.every,
+                        keys=("color", "K", "depth_gt", "plane_gt", "line_gt"))
     generator = torch.Generator().manual_seed(args.seed)
     rays = pixel_rays(batch["K"], args.height, args.width)
     keysets = {term: sample_point_sets(batch[labels], num_sets, set_size, generator=generator)
