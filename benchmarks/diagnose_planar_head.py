@@ -57,11 +57,16 @@ def run_weights(run: Path) -> Path:
     return run / "model.pt" if (run / "model.pt").is_file() else run / "checkpoints" / "last.pt"
 
 
-def diagnose(run: Path, batch: dict) -> dict:
+def predict(run: Path, batch: dict) -> dict:
+    """Scale-0 outputs (``depth``, and ``raw`` for the planar head) of a run's weights on ``batch``, on the CPU."""
     model, _ = load_depth_model(run_weights(run), map_location="cpu")
     model.eval()
     with torch.no_grad():
-        out = model(batch["color"], batch["K"])[0]
+        return model(batch["color"], batch["K"])[0]
+
+
+def diagnose(run: Path, batch: dict) -> dict:
+    out = predict(run, batch)
     depth, gt = out["depth"], batch["depth_gt"]
     valid = gt > 0
     scale = torch.stack([g[v].median() / d[v].median() for d, g, v in zip(depth, gt, valid)]).view(-1, 1, 1, 1)

@@ -23,8 +23,7 @@ from pathlib import Path
 
 import torch
 
-from diagnose_planar_head import run_weights, split_batch
-from plnet_plugin.baseline.checkpoint import load_depth_model
+from diagnose_planar_head import predict, split_batch
 from plnet_plugin.geometry import backproject, pixel_rays
 from plnet_plugin.losses.line import triangle_area2
 from plnet_plugin.losses.plane import tetrahedron_volume6
@@ -88,10 +87,7 @@ def main() -> None:
     noise = torch.randn(batch["depth_gt"].shape, generator=generator) * args.noise
     depths = {f"truth x exp(N(0, {args.noise}^2))": batch["depth_gt"].clamp_min(0.01) * noise.exp()}
     for run in args.runs:
-        model, _ = load_depth_model(run_weights(run), map_location="cpu")
-        model.eval()
-        with torch.no_grad():
-            depths["/".join(run.parts[-2:])] = model(batch["color"], batch["K"])[0]["depth"]
+        depths["/".join(run.parts[-2:])] = predict(run, batch)["depth"]
     rows = [{"depth": name, "term": term, "normalisation": normalisation}
             | contrast_response(depth, rays, keysets[term], term, normalisation)
             for name, depth in depths.items() for term in TERMS for normalisation in ("image", "set")]
