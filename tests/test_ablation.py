@@ -240,6 +240,11 @@ def test_variants_keep_run_folders_of_their_own_so_one_work_holds_them_all(tmp_p
                   ablation.row_config(row, 0, held, tmp_path, tmp_path / row, progress=False).hold_depth_contrast)
             for row in ("b", "d", "f", "l")} == {"b": ("b_seed0", False), "d": ("d_seed0_hold-contrast", True),
                                                  "f": ("f_seed0", False), "l": ("l_seed0_hold-contrast", True)}
+    decayed = AblationBudget(steps=7, lr_decay_epochs=[4])
+    assert {row: (ablation.run_folder_name(row, 2, decayed),
+                  ablation.row_config(row, 2, decayed, tmp_path, tmp_path / row, progress=False).lr_decay_epochs)
+            for row in ("b", "l")} == {"b": ("b_seed2_lr-decay4", [4]), "l": ("l_seed2_lr-decay4", [4])}
+    assert ablation.row_config("b", 2, paper, tmp_path, tmp_path / "p", progress=False).lr_decay_epochs == []
     trained = []
 
     class Recorder:
@@ -332,9 +337,11 @@ def test_plnet_ablate_records_the_command_as_typed_with_placeholders_for_its_fol
     assert cli.main(["ablate", "--steps", "3", "--camera", "handheld", "--no-normalise-depth",
                      "--pose-translation-scale", "0.01", "--pose-refine", "0", "--name", "ablation_selfsup",
                      "--work", str(tmp_path / "w"), "--out", str(tmp_path / "w" / "out")]) == 0
-    assert cli.main(["ablate", "--steps", "3", "--planar-param", "disparity", "--prior-scale", "0.25"]) == 0
+    assert cli.main(["ablate", "--steps", "3", "--planar-param", "disparity", "--prior-scale", "0.25",
+                     "--lr-decay-epochs", "4"]) == 0
     (budget, rows, command, note, name), second, third = calls
     assert (third[0].prior_scale, third[0].planar_param, budget.prior_scale) == (0.25, "disparity", 1.0)
+    assert (third[0].lr_decay_epochs, budget.lr_decay_epochs) == ((4,), ())
     assert second[2].endswith("--name ablation_selfsup --work WORK --out OUT") and str(tmp_path) not in second[2]
     assert command == "plnet ablate --steps 3 --rows b l --note 'two words' --no-progress"
     assert (budget.steps, rows, note, name, budget.camera) == (3, ("b", "l"), "two words", "ablation_synthetic", "walk")

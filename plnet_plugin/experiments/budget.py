@@ -21,7 +21,8 @@ def training_values(budget) -> dict:
     ``disparity_range`` and ``prior_warmup`` apply to some runs only,
     :func:`~plnet_plugin.experiments.runs.train_config`)."""
     values = {"dataset": "synthetic", "height": budget.height, "width": budget.width, "batch_size": budget.batch_size,
-              "lr": budget.lr, "max_steps": budget.steps, "lr_decay_epochs": [], "device": budget.device,
+              "lr": budget.lr, "max_steps": budget.steps,
+              "lr_decay_epochs": list(getattr(budget, "lr_decay_epochs", ())), "device": budget.device,
               "save_every": max(1, budget.steps // 4), "log_every": max(1, budget.steps // 20),
               "frame_step": budget.frame_step, "pose": budget.pose}
     for name in ("normalise_depth", "pose_translation_scale", "pose_refine"):
@@ -113,6 +114,9 @@ class AblationBudget:
             photometric loss keep theirs; :func:`~plnet_plugin.experiments.rows.row_overrides`).
         hold_depth_contrast: ``TrainConfig.hold_depth_contrast`` of the rows with L_pc or L_lc:
             those terms cannot squeeze the depth contrast (default off: the paper).
+        lr_decay_epochs: ``TrainConfig.lr_decay_epochs`` of every run: the learning rate times 0.1
+            after each of these epochs (default none: a constant rate; the paper decays once, after
+            epoch 15 of 20).
         plugins: extra plugin modules registered in every run (``TrainConfig.plugins``), e.g.
             ``gt_prior_labels`` from ``examples/`` (with ``PYTHONPATH=examples``) to give L_pc and
             L_lc the exact labels instead of pseudo labels. They must stay importable to evaluate.
@@ -146,8 +150,10 @@ class AblationBudget:
     motion_row: str | None = None
     prior_scale: float = 1.0
     hold_depth_contrast: bool = False
+    lr_decay_epochs: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
+        self.lr_decay_epochs = tuple(int(e) for e in self.lr_decay_epochs)
         check_budget(self)
         if not self.prior_scale > 0:
             raise ValueError(f"prior_scale must be > 0 (rows without priors are rows b and e), got {self.prior_scale!r}")
