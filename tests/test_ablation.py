@@ -391,3 +391,35 @@ def test_row_l_is_plnet_train_with_its_synthetic_defaults_and_the_pose_path_is_a
     paper = AblationBudget(steps=7, seeds=(1,), normalise_depth=False, pose_translation_scale=0.01, pose_refine=0)
     cfg = ablation.row_config("b", 1, paper, tmp_path, tmp_path / "b", progress=False)
     assert (cfg.normalise_depth, cfg.pose_translation_scale, cfg.pose_refine) == (False, 0.01, 0)
+
+
+def test_a_finished_run_is_reused_whether_its_work_folder_is_named_relatively_absolutely_or_through_a_link(
+        tmp_path, monkeypatch):
+    """The same WORK spelt another way is the same runs: naming it ``WORK``, by its absolute path or
+    through a symbolic link must not train a finished run afresh (which deletes its record)."""
+    import torch
+
+    from plnet_plugin.baseline.checkpoint import save_checkpoint
+
+    trained = []
+
+    class Recorder:
+        def __init__(self, config, resume=None, overwrite=False):
+            self.config = config
+            trained.append(config.out)
+
+        def train(self):
+            save_checkpoint({"step": 7, "config": self.config.to_dict(), "model": {"depth.w": torch.ones(1)}},
+                            Path(self.config.out) / "checkpoints" / "last.pt")
+
+    monkeypatch.setattr("plnet_plugin.baseline.trainer.Trainer", Recorder)
+    (tmp_path / "work").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "work", target_is_directory=True)
+    monkeypatch.chdir(tmp_path)
+    budget = AblationBudget(steps=7, lr_decay_epochs=(4,))
+    for work in (Path("work"), tmp_path / "work", Path("link"), tmp_path / "link"):
+        out = work / "runs" / ablation.run_folder_name("b", 0, budget)
+        runs.train_run(ablation.row_config("b", 0, budget, work / "data", out, progress=False))
+    assert trained == [str(tmp_path / "work" / "runs" / "b_seed0_lr-decay4")]
+    assert runs.read_done(tmp_path / "work" / "runs" / "b_seed0_lr-decay4" / "done.json")["data"] == str(
+        tmp_path / "work" / "data")

@@ -4,7 +4,7 @@ A finished run's folder holds ``model.pt`` (the depth network's weights and conf
 state) and ``done.json``, the config it was trained with (less :data:`DISPLAY_FIELDS`), written
 atomically; an unreadable ``done.json`` is written again from ``model.pt``'s config.
 :func:`train_run` keeps a finished run whose ``done.json`` equals the config asked for (``epochs``
-aside when ``max_steps`` sets the run's length), resumes an interrupted one of the same config and trains anything else afresh, so an interrupted
+aside when ``max_steps`` sets the run's length, its folders compared as real paths), resumes an interrupted one of the same config and trains anything else afresh, so an interrupted
 experiment continues where it stopped and several processes can share one ``--work`` folder
 (each with other ``--rows`` or ``--seeds``), the last one evaluating everything; they render the
 data one at a time (:func:`prepare_data` holds :func:`folder_lock`).
@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import os
 import shutil
 import sys
 from collections.abc import Iterator
@@ -76,7 +77,8 @@ def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, prog
     from plnet_plugin.baseline.config import TrainConfig
     from plnet_plugin.experiments.budget import training_values
 
-    values = {**training_values(budget), "method": method, "data": str(data), "out": str(out), "seed": seed,
+    values = {**training_values(budget), "method": method, "data": str(Path(data).resolve()),
+              "out": str(Path(out).resolve()), "seed": seed,
               "progress": progress, "plugins": list(plugins)}
     values.update(overrides)
     config = TrainConfig(**values).resolve()
@@ -98,10 +100,21 @@ def run_identity(config) -> dict:
     return {k: v for k, v in config.to_dict().items() if k not in DISPLAY_FIELDS}
 
 
+#: the config fields that name files or folders: a run identity compares them as real paths
+PATH_FIELDS = ("data", "init", "init_pose", "motion_from", "prior_cache_dir")
+
+
 def _computed(identity: dict) -> dict:
     """The part of a run identity that changes what is trained: ``epochs`` only where no
-    ``max_steps`` sets the length of the run."""
-    return {k: v for k, v in identity.items() if k != "epochs" or identity.get("max_steps") is None}
+    ``max_steps`` sets the length of the run; :data:`PATH_FIELDS` as real paths (a folder named
+    relatively, absolutely or through a symbolic link is one folder); not ``out``, the run folder
+    being looked at."""
+    computed = {k: v for k, v in identity.items()
+                if k != "out" and (k != "epochs" or identity.get("max_steps") is None)}
+    for key in PATH_FIELDS:
+        if computed.get(key) is not None:
+            computed[key] = os.path.realpath(computed[key])
+    return computed
 
 
 def train_run(config, keep_pose: bool = False) -> Path:
