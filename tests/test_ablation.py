@@ -16,6 +16,7 @@ from plnet_plugin.experiments.rows import METRICS, ROWS, ablation_table, relativ
 #: Table 3: row -> (head, smoothness, L_pc on, L_lc on)
 TABLE3 = {
     "b": ("disparity", "disparity", False, False),
+    "c": ("disparity", "disparity", True, False),
     "d": ("disparity", "disparity", True, True),
     "e": ("planar", "none", False, False),
     "f": ("planar", "planar", False, False),
@@ -66,7 +67,7 @@ def test_prior_warmup_reaches_only_the_rows_with_consistency_terms(tmp_path):
     budget = AblationBudget(steps=7, seeds=(3,), prior_warmup=5)
     warm = {row: ablation.row_config(row, 3, budget, tmp_path, tmp_path / row, progress=False).prior_warmup
             for row in ROWS}
-    assert warm == {"b": 0, "d": 5, "e": 0, "f": 0, "h": 5, "j": 5, "l": 5}
+    assert warm == {"b": 0, "c": 5, "d": 5, "e": 0, "f": 0, "h": 5, "j": 5, "l": 5}
 
 
 def test_a_finished_run_is_reused_only_for_the_same_config(tmp_path, monkeypatch):
@@ -339,7 +340,10 @@ def test_plnet_ablate_records_the_command_as_typed_with_placeholders_for_its_fol
                      "--work", str(tmp_path / "w"), "--out", str(tmp_path / "w" / "out")]) == 0
     assert cli.main(["ablate", "--steps", "3", "--planar-param", "disparity", "--prior-scale", "0.25",
                      "--lr-decay-epochs", "4"]) == 0
-    (budget, rows, command, note, name), second, third = calls
+    assert cli.main(["ablate", "--steps", "3", "--rows", "c"]) == 0
+    (budget, rows, command, note, name), second, third, fourth = calls
+    # without --rows: the seven rows that the ablations recorded without it trained; (c) by name
+    assert (second[1], fourth[1]) == (("b", "d", "e", "f", "h", "j", "l"), ("c",))
     assert (third[0].prior_scale, third[0].planar_param, budget.prior_scale) == (0.25, "disparity", 1.0)
     assert (third[0].lr_decay_epochs, budget.lr_decay_epochs) == ((4,), ())
     assert second[2].endswith("--name ablation_selfsup --work WORK --out OUT") and str(tmp_path) not in second[2]

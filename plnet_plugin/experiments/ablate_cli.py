@@ -20,7 +20,7 @@ from pathlib import Path
 from plnet_plugin.baseline.config import add_config_arguments
 from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.budget_cli import add_budget_arguments, budget_arguments
-from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table
+from plnet_plugin.experiments.rows import DEFAULT_ROWS, PROTOCOLS, ROWS, ablation_table
 
 #: the TrainConfig fields of the pose-network path that every run of the ablation shares, as
 #: ``plnet train``'s flags (not given: the synthetic preset)
@@ -33,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = AblationBudget()
     parser.add_argument("--out", type=output_dir, default=Path("benchmarks/results"), help="where the results go")
     parser.add_argument("--work", type=output_dir, default=Path("runs/ablation"), help="data and run folders")
-    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), help="Table 3 rows to run")
+    parser.add_argument("--rows", nargs="+", default=list(DEFAULT_ROWS), choices=list(ROWS),
+                        help="Table 3 rows to run (default: all but c)")
     parser.add_argument("--seeds", type=int_at_least(0), nargs="+", default=list(defaults.seeds), help="training seeds")
     add_budget_arguments(parser, defaults)
     parser.add_argument("--test-images", type=int_at_least(1), default=None,

@@ -27,6 +27,7 @@ import torch
 from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.comparison_figures import attach_rays, point_cloud_figure
 from plnet_plugin.experiments.rows import (
+    DEFAULT_ROWS,
     PROTOCOLS,
     REFERENCE_ROW,
     ROW_LABELS,
@@ -103,7 +104,7 @@ def motion_reference_run(budget: AblationBudget, seed: int, data: Path, work: Pa
     return train_run(config, keep_pose=True)
 
 
-def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str, ...] = tuple(ROWS),
+def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str, ...] = DEFAULT_ROWS,
                  progress: bool = True, command: str = "", note: str = "",
                  name: str = "ablation_synthetic") -> dict:
     """Train and evaluate every (row, seed); write the JSON, the Markdown table and the figure.

@@ -8,6 +8,7 @@ per source frame, summed over the sources), so they differ only in the head and 
 row   Table 3                                      TrainConfig
 ====  ===========================================  ==========================================
 b     L_pe + L_ds (disparity output)               head disparity, L_ds 0.001
+c     L_pe + L_ds + L_pc (disparity)               + w_pc 2.0
 d     L_pe + L_ds + L_pc + L_lc (disparity)        + w_pc 2.0, w_lc 0.5
 e     L_pe (planar coefficients)                   head planar, no smoothness
 f     L_pe + L_cos                                 head planar, L_cos 0.2
@@ -17,6 +18,8 @@ l     L_pe + L_cos + L_pc + L_lc (PLNet)           + w_pc 2.0, w_lc 0.5
 ====  ===========================================  ==========================================
 
 A reference row ``const``, a constant depth map, is evaluated beside the trained rows.
+``plnet ablate`` without ``--rows`` runs :data:`DEFAULT_ROWS`, every row but (c), which is chosen
+by name (``--rows c``) so that the ablations recorded without ``--rows`` still train what they did.
 :func:`row_overrides` scales PLNet's prior weights of a row (``--prior-scale``).
 """
 
@@ -29,6 +32,7 @@ import numpy as np
 #: Table 3 rows -> TrainConfig overrides (the rest comes from ``method="plnet"`` and the budget)
 ROWS: dict[str, dict] = {
     "b": {"head": "disparity", "smoothness": "disparity", "w_smooth": 0.001, "w_pc": 0.0, "w_lc": 0.0},
+    "c": {"head": "disparity", "smoothness": "disparity", "w_smooth": 0.001, "w_pc": 2.0, "w_lc": 0.0},
     "d": {"head": "disparity", "smoothness": "disparity", "w_smooth": 0.001, "w_pc": 2.0, "w_lc": 0.5},
     "e": {"head": "planar", "smoothness": "none", "w_smooth": 0.0, "w_pc": 0.0, "w_lc": 0.0},
     "f": {"head": "planar", "smoothness": "planar", "w_smooth": 0.2, "w_pc": 0.0, "w_lc": 0.0},
@@ -36,6 +40,9 @@ ROWS: dict[str, dict] = {
     "j": {"head": "planar", "smoothness": "planar", "w_smooth": 0.2, "w_pc": 0.0, "w_lc": 0.5},
     "l": {"head": "planar", "smoothness": "planar", "w_smooth": 0.2, "w_pc": 2.0, "w_lc": 0.5},
 }
+
+#: the rows ``plnet ablate`` and :func:`~plnet_plugin.experiments.ablation.run_ablation` run by default
+DEFAULT_ROWS: tuple[str, ...] = ("b", "d", "e", "f", "h", "j", "l")
 
 #: the override keys of PLNet's prior weights that ``prior_scale`` multiplies (``w_smooth`` only
 #: where it weighs L_cos, ``smoothness="planar"``; L_ds of the disparity rows is the baseline's own)
@@ -66,6 +73,7 @@ def has_priors(row: str) -> bool:
 #: Table 3's "Methods" column
 ROW_LABELS: dict[str, str] = {
     "b": "L_pe + L_ds",
+    "c": "L_pe + L_ds + L_pc",
     "d": "L_pe + L_ds + L_pc + L_lc",
     "e": "L_pe",
     "f": "L_pe + L_cos",
