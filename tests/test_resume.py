@@ -60,6 +60,25 @@ def test_a_changed_setting_is_refused_in_one_line_naming_both_values_before_anyt
     assert status == 0, err                                           # the same values, typed again, are no change
 
 
+def test_a_resume_naming_the_runs_data_relatively_or_through_a_link_is_the_same_data(
+        video, tmp_path, capsys, monkeypatch):
+    """``--data`` is compared as a real path: the folder the checkpoint names, given again as a
+    relative path or through a symbolic link, is no change; another folder is."""
+    out = tmp_path / "run"
+    status, err = run(["train", *common(video, out), "--steps", "1"], capsys)
+    assert status == 0, err
+    (tmp_path / "link").symlink_to(video, target_is_directory=True)
+    monkeypatch.chdir(video.parent)
+    for named in (tmp_path / "link", Path(video.name)):
+        status, err = run(["train", "--out", str(out), "--resume", "--data", str(named), "--steps", "2",
+                           "--no-progress"], capsys)
+        assert status == 0, err
+    other = tmp_path / "other"
+    other.mkdir()
+    status, err = run(["train", "--out", str(out), "--resume", "--data", str(other), "--steps", "3"], capsys)
+    assert_one_line_error(status, err, "train", "data: checkpoint")
+
+
 def test_the_trainer_refuses_a_resume_with_other_settings_before_building_the_data(video, tmp_path):
     Trainer(tiny_config(tmp_path, video, max_steps=1)).train()
 

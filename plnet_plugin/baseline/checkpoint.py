@@ -197,11 +197,24 @@ def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], what: st
         ) from exc
 
 
+#: config fields that name a file or folder: two runs agree on one when both name the same real path
+PATH_FIELDS = ("data", "init", "init_pose", "motion_from", "prior_cache_dir", "pretrained")
+
+
+def comparable(field: str, value: Any) -> Any:
+    """A config value as two runs' settings are compared: a :data:`PATH_FIELDS` value as its real
+    path (named relatively, absolutely or through a symbolic link, a folder is one folder; a
+    relative path resolves against the working directory), any other value as it is."""
+    return os.path.realpath(value) if field in PATH_FIELDS and value is not None else value
+
+
 def config_differences(stored: dict, config, fields) -> dict[str, tuple[Any, Any]]:
     """``{field: (stored value, config's value)}`` of the ``fields`` in which a stored config
-    (:func:`stored_config` fills the fields it lacks) and ``config`` differ."""
+    (:func:`stored_config` fills the fields it lacks) and ``config`` differ, paths compared as
+    :func:`comparable` says."""
     stored = stored_config(stored)
-    return {k: (stored.get(k), getattr(config, k)) for k in fields if stored.get(k) != getattr(config, k)}
+    return {k: (stored.get(k), getattr(config, k)) for k in fields
+            if comparable(k, stored.get(k)) != comparable(k, getattr(config, k))}
 
 
 def check_compatible(path: str | Path, stored: dict, config, ignore: tuple[str, ...] = ()) -> None:

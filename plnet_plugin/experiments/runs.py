@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import os
 import shutil
 import sys
 from collections.abc import Iterator
@@ -101,20 +100,15 @@ def run_identity(config) -> dict:
 
 
 #: the config fields that name files or folders: a run identity compares them as real paths
-PATH_FIELDS = ("data", "init", "init_pose", "motion_from", "prior_cache_dir")
-
-
 def _computed(identity: dict) -> dict:
     """The part of a run identity that changes what is trained: ``epochs`` only where no
-    ``max_steps`` sets the length of the run; :data:`PATH_FIELDS` as real paths (a folder named
-    relatively, absolutely or through a symbolic link is one folder); not ``out``, the run folder
-    being looked at."""
-    computed = {k: v for k, v in identity.items()
-                if k != "out" and (k != "epochs" or identity.get("max_steps") is None)}
-    for key in PATH_FIELDS:
-        if computed.get(key) is not None:
-            computed[key] = os.path.realpath(computed[key])
-    return computed
+    ``max_steps`` sets the length of the run; paths as real paths
+    (:func:`~plnet_plugin.baseline.checkpoint.comparable`); not ``out``, the run folder being
+    looked at."""
+    from plnet_plugin.baseline.checkpoint import comparable
+
+    return {k: comparable(k, v) for k, v in identity.items()
+            if k != "out" and (k != "epochs" or identity.get("max_steps") is None)}
 
 
 def train_run(config, keep_pose: bool = False) -> Path:
