@@ -99,7 +99,6 @@ def run_identity(config) -> dict:
     return {k: v for k, v in config.to_dict().items() if k not in DISPLAY_FIELDS}
 
 
-#: the config fields that name files or folders: a run identity compares them as real paths
 def _computed(identity: dict) -> dict:
     """The part of a run identity that changes what is trained: ``epochs`` only where no
     ``max_steps`` sets the length of the run; paths as real paths
