@@ -1,18 +1,12 @@
 """benchmarks/diagnose_planar_head.py's depth contrast: the slope of predicted against true log depth."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 import torch
+from benchmark_scripts import load_benchmark
 
 
 def _script():
-    path = Path(__file__).parents[1] / "benchmarks" / "diagnose_planar_head.py"
-    spec = importlib.util.spec_from_file_location("diagnose_planar_head", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("diagnose_planar_head")
 
 
 def test_depth_contrast_is_the_exponent_of_a_power_law_and_ignores_scale_and_invalid_pixels():

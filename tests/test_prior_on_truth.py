@@ -1,26 +1,14 @@
 """benchmarks/prior_on_truth.py: which sets straddle rendered planes, and what L_lc says at an occlusion edge."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import torch
+from benchmark_scripts import load_benchmark
 
 import plnet_plugin as pp
 from plnet_plugin.sampling import sample_point_sets
 
-BENCHMARKS = Path(__file__).parents[1] / "benchmarks"
-
 
 def _script():
-    sys.path.insert(0, str(BENCHMARKS))
-    try:
-        spec = importlib.util.spec_from_file_location("prior_on_truth", BENCHMARKS / "prior_on_truth.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    return module
+    return load_benchmark("prior_on_truth")
 
 
 def test_a_set_straddles_when_its_pixels_span_two_planes_or_touch_no_plane():

@@ -1,28 +1,16 @@
 """benchmarks/prior_squeeze.py: the squeeze of a depth map and the consistency terms' answer to it."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 import torch
+from benchmark_scripts import load_benchmark
 
 import plnet_plugin as pp
 from plnet_plugin.losses.plane import tetrahedron_volume6
 from plnet_plugin.sampling import sample_point_sets
 
-BENCHMARKS = Path(__file__).parents[1] / "benchmarks"
-
 
 def _script():
-    sys.path.insert(0, str(BENCHMARKS))
-    try:
-        spec = importlib.util.spec_from_file_location("prior_squeeze", BENCHMARKS / "prior_squeeze.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    return module
+    return load_benchmark("prior_squeeze")
 
 
 def test_squeeze_scales_each_images_log_depth_about_its_own_mean():
