@@ -40,6 +40,19 @@ def split_batch(root: Path, split: str, height: int, width: int, every: int,
     return batch
 
 
+def write_report(out: Path, rows: list, batch: dict, args: argparse.Namespace, script: str, flags: str,
+                 **fields) -> None:
+    """Write a diagnostic's JSON to ``out`` and say so: its ``rows``, the number of images, any
+    ``fields``, the data, the resolution and the command (``python benchmarks/<script>``, the runs,
+    then ``flags``)."""
+    report = {"rows": rows, "images": int(batch["color"].shape[0]), **fields, "data": str(args.data),
+              "resolution": [args.height, args.width], "command": f"python benchmarks/{script} "
+              + " ".join(str(r) for r in args.runs) + flags}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=1) + "\n")
+    print(f"wrote {out}")
+
+
 def depth_contrast(depth: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """Per image (B,), the least-squares slope of log ``depth`` against log ``gt`` over ``valid``
     (all (B, 1, H, W)): cov(log d, log g) / var(log g)."""
@@ -103,12 +116,7 @@ def main() -> None:
                   f"{r['cos_negative_share']:>6.3f}") if "cos_median" in r else f"{'-':>8} {'-':>16} {'-':>6}"
         name = "/".join(Path(r["run"]).parts[-3:])
         print(f"{name:>24} {r['abs_rel']:>7.4f} {r['log_depth_std']:>13.3f} {r['gt_log_depth_std']:>6.3f} {r['depth_contrast']:>8.3f} {planar}")
-    report = {"rows": rows, "images": int(batch["color"].shape[0]), "data": str(args.data),
-              "resolution": [args.height, args.width], "command": "python benchmarks/diagnose_planar_head.py "
-              + " ".join(str(r) for r in args.runs) + f" --data {args.data} --every {args.every}"}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=1) + "\n")
-    print(f"wrote {args.out}")
+    write_report(args.out, rows, batch, args, "diagnose_planar_head.py", f" --data {args.data} --every {args.every}")
 
 
 if __name__ == "__main__":

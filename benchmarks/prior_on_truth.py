@@ -20,12 +20,11 @@ same sets (one draw, ``--seed``) serve every depth map. Prints a table and write
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import torch
 
-from diagnose_planar_head import predict, split_batch
+from diagnose_planar_head import predict, split_batch, write_report
 from plnet_plugin.geometry import backproject, pixel_rays
 from plnet_plugin.losses.line import triangle_area2
 from plnet_plugin.losses.plane import tetrahedron_volume6
@@ -99,13 +98,8 @@ def main() -> None:
         ratio = "" if r["value_over_truth"] is None else f"{r['value_over_truth']:.2f}"
         print(f"{r['depth']:>24} {r['term']:>4} {r['labels']:>6} {r['value']:>8.5f} {ratio:>6} {r['one_plane']:>9.5f} "
               f"{r['straddling']:>10.5f} {r['straddling_sets']:>15.3f} {r['straddling_share_of_value']:>15.2f}")
-    report = {"rows": rows, "images": int(batch["color"].shape[0]), "split": args.split, "data": str(args.data),
-              "resolution": [args.height, args.width], "command": "python benchmarks/prior_on_truth.py "
-              + " ".join(str(r) for r in args.runs) + f" --data {args.data} --split {args.split}"
-              + f" --every {args.every} --seed {args.seed}"}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=1) + "\n")
-    print(f"wrote {args.out}")
+    write_report(args.out, rows, batch, args, "prior_on_truth.py",
+                 f" --data {args.data} --split {args.split} --every {args.every} --seed {args.seed}", split=args.split)
 
 
 if __name__ == "__main__":

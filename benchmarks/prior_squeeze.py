@@ -18,12 +18,11 @@ that removes the larger weight of far sets (a set's volume grows as the cube of 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import torch
 
-from diagnose_planar_head import predict, split_batch
+from diagnose_planar_head import predict, split_batch, write_report
 from plnet_plugin.geometry import backproject, pixel_rays
 from plnet_plugin.losses.line import triangle_area2
 from plnet_plugin.losses.plane import tetrahedron_volume6
@@ -95,13 +94,8 @@ def main() -> None:
     for r in rows:
         print(f"{r['depth']:>34} {r['term']:>4} {r['normalisation']:>5} {r['value']:>8.5f} {r['elasticity']:>+11.3f} "
               f"{r['L(0.5)/L(1)']:>8.3f} {r['L(1.5)/L(1)']:>8.3f}")
-    report = {"rows": rows, "images": int(batch["color"].shape[0]), "data": str(args.data),
-              "resolution": [args.height, args.width], "command": "python benchmarks/prior_squeeze.py "
-              + " ".join(str(r) for r in args.runs) + f" --data {args.data} --every {args.every}"
-              + f" --noise {args.noise} --seed {args.seed}"}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=1) + "\n")
-    print(f"wrote {args.out}")
+    write_report(args.out, rows, batch, args, "prior_squeeze.py",
+                 f" --data {args.data} --every {args.every} --noise {args.noise} --seed {args.seed}")
 
 
 if __name__ == "__main__":
