@@ -43,6 +43,7 @@ def count_host_reads(monkeypatch, host_side: torch.Tensor) -> list[tuple[str, st
 @pytest.mark.parametrize("method, options", [
     ("baseline", {"pose_refine": 5}),
     ("plnet", {"num_plane_sets": 64, "num_line_sets": 32}),
+    ("plnet", {"num_plane_sets": 64, "num_line_sets": 32, "keep_depth_spread": True}),
 ])
 def test_an_unlogged_step_reads_the_device_back_once(tmp_path, video, method, options, monkeypatch):
     trainer = Trainer(tiny_config(tmp_path, video, method=method, **options))
@@ -60,6 +61,7 @@ def test_an_unlogged_step_reads_the_device_back_once(tmp_path, video, method, op
     assert len(calls) > 1 and "nonfinite_skipped" in logged
     if method == "baseline":
         assert {"pose_refine/failed", "pose_refine/accepted"} <= set(logged) and logged["pose_refine/failed"] == 0
+    assert ("spread_projection/removed" in logged) == bool(options.get("keep_depth_spread"))
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")

@@ -42,7 +42,8 @@ ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frame
 #: ``init_pose`` took no pose weights of their own, and one without ``motion_from`` warped with
 #: its own motion
 STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None, "planar_param": "coefficients",
-                   "init_pose": None, "motion_from": None, "hold_depth_contrast": False}
+                   "init_pose": None, "motion_from": None, "hold_depth_contrast": False,
+                   "keep_depth_spread": False}
 
 
 def stored_config(values: dict[str, Any]) -> dict[str, Any]:

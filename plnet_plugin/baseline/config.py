@@ -133,6 +133,10 @@ class TrainConfig:
     hold_depth_contrast: bool = _opt(False, "L_pc and L_lc get no gradient that squeezes or stretches each image's "
                                             "log depth about its mean, so they can reshape the depth map but not "
                                             "flatten it towards one depth (off: the paper)")
+    keep_depth_spread: bool = _opt(False, "L_pc and L_lc step the depth network's weights only in directions "
+                                          "that do not lower the predicted log depth's spread: their weight "
+                                          "gradient loses its component along the spread's gradient where it "
+                                          "points that way (single process; off: the paper)")
     num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
     prior_cache: bool = _opt(True, "read the prior label maps cached by plnet priors (missing ones are computed, "

@@ -75,6 +75,7 @@ from plnet_plugin.baseline.runtime import (
 )
 from plnet_plugin.baseline.sampler import ResumableSampler, seed_worker
 from plnet_plugin.baseline.sinks import RunLog
+from plnet_plugin.baseline.spread_projection import CONSISTENCY_TERMS, backward_keeping_spread
 from plnet_plugin.validation import value_checks
 
 
@@ -116,6 +117,9 @@ class Trainer:
         self.cfg = cfg = config.resolve()
         self.device = resolve_device(cfg.device)
         self.rank, self.world_size = init_distributed(self.device)
+        if cfg.keep_depth_spread and self.world_size > 1:
+            raise ValueError("keep_depth_spread takes the weight gradients apart outside DistributedDataParallel's "
+                             f"reduction; train it in one process (world size {self.world_size})")
         self.is_main = self.rank == 0
         if cfg.amp and self.device.type != "cuda":
             raise ValueError(f"--amp needs a CUDA device, got device {str(self.device)!r}")
@@ -298,7 +302,14 @@ class Trainer:
                 self.scheduler.step()
         else:
             self.nonfinite_streak = 0
-            self.scaler.scale(total).backward()
+            consistency = [terms[name] for name in CONSISTENCY_TERMS if name in terms]
+            if self.cfg.keep_depth_spread and consistency:
+                removed = backward_keeping_spread(total, sum(consistency), outputs[self.cfg.scales[0]]["depth"],
+                                                  list(self.model.depth.parameters()), self.scaler.scale)
+                if log:
+                    scalars["spread_projection/removed"] = float(removed)
+            else:
+                self.scaler.scale(total).backward()
             self.scaler.step(self.optimizer)
             self.scaler.update()
             self.scheduler.step()
