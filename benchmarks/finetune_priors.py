@@ -12,7 +12,10 @@ pose network in every arm, as from a depth network published without its pose ne
 depth that the priors shape. ``--motion start`` warps every arm with the motion of the frozen
 start instead (``plnet train --motion-from WORK/runs/b_seedS/model.pt``: the start's pose network
 refined on the start's depth, :mod:`plnet_plugin.baseline.motion_reference`), a motion as good as
-the start's that the priors cannot move (runs in that folder with ``_motion_start``):
+the start's that the priors cannot move (runs in that folder with ``_motion_start``).
+``--keep-depth-spread`` gives the arms with L_pc and L_lc ``TrainConfig.keep_depth_spread``
+(:mod:`plnet_plugin.baseline.spread_projection`; their runs in that folder with ``_keep_spread``,
+the control's where it was):
 
 - ``control``: row (b) continued (disparity head, L_pe + L_ds);
 - ``d``: the same disparity head plus L_pc and L_lc (Table 3 row (d)), what ``with_priors`` and
@@ -69,7 +72,8 @@ def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path
     if motion == "start":
         overrides["motion_from"] = str(start)
     folder = (RUN_FOLDERS[pose] + ("" if tune.pose_refine is None else f"_pose_refine{tune.pose_refine}")
-              + ("_motion_start" if motion == "start" else ""))
+              + ("_motion_start" if motion == "start" else "")
+              + ("_keep_spread" if tune.keep_depth_spread and arm != "control" else ""))
     return train_config(overrides, seed, tune, data, work / folder / f"{arm}_seed{seed}", progress,
                         prior_warmup=prior_warmup)
 
@@ -95,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--motion", choices=("own", "start"), default="own",
                         help="the motion the arms warp with: each arm's own (its pose network refined on its depth; "
                              "default) or the frozen start's (--motion-from the start's model.pt)")
+    parser.add_argument("--keep-depth-spread", action="store_true",
+                        help="the arms with L_pc and L_lc may not lower the depth's spread through them "
+                             "(TrainConfig.keep_depth_spread; runs in a folder of their own)")
     parser.add_argument("--train-only", action="store_true",
                         help="train the start and the listed runs, evaluate nothing and write no results (to split "
                              "the runs over processes that share --work; a last call without it evaluates them)")
@@ -108,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
                                  args.work / "runs" / run_folder_name("b", args.start_seed, budget), args.progress),
                       keep_pose=args.pose == "start" or args.motion == "start")
     tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity",
-                               pose_refine=args.pose_refine)
+                               pose_refine=args.pose_refine, keep_depth_spread=args.keep_depth_spread)
     configs = {(arm, seed): arm_config(arm, seed, tune, data, args.work, start, args.prior_warmup, args.progress,
                                        args.pose, args.motion)
                for seed in args.seeds for arm in args.arms}
@@ -123,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
               "start_run": {"row": "b", "seed": args.start_seed, "steps": args.start_steps},
               "finetune": {"steps": args.steps, "seeds": args.seeds, "prior_warmup": args.prior_warmup,
                            "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": args.pose,
-                           "pose_refine": args.pose_refine, "motion": args.motion}}
+                           "pose_refine": args.pose_refine, "motion": args.motion,
+                           "keep_depth_spread": args.keep_depth_spread}}
     report["budget"] = dataclasses.asdict(tune)
     for (arm, seed), config in configs.items():
         evaluation = evaluate_checkpoint(train_run(config), data, tune, args.progress, prior_cache=labels)
@@ -140,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         pose += f" ({args.pose_refine} direct-alignment iterations)"
     if args.motion == "start":
         pose += ", warped with the frozen start's motion"
+    if args.keep_depth_spread:
+        pose += "; L_pc and L_lc may not lower the depth's spread (keep_depth_spread)"
     priors = f"ramped in over {args.prior_warmup} steps" if args.prior_warmup else "at full weight from the first step"
     text = [f"# Fine-tuning a trained (b) network with the priors\n\nCommand: `{report['command']}`\n",
             f"Start: row (b), seed {args.start_seed}, {args.start_steps} steps; every arm continues {args.steps} steps "

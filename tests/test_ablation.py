@@ -292,6 +292,13 @@ def test_finetune_arms_start_from_the_start_weights_with_their_rows(tmp_path):
                                   False)
     assert unaligned.pose_refine == 0 and configs["planar"].pose_refine == 5
     assert unaligned.out == str(tmp_path / "finetune_start_pose_pose_refine0" / "planar_seed2")
+    kept = dataclasses.replace(tune, keep_depth_spread=True)
+    kept_configs = {arm: module.arm_config(arm, 2, kept, tmp_path, tmp_path, start, 0, False, motion="start")
+                    for arm in module.ARMS}
+    assert kept_configs["d"].keep_depth_spread and kept_configs["planar"].keep_depth_spread
+    assert kept_configs["d"].out == str(tmp_path / "finetune_start_pose_motion_start_keep_spread" / "d_seed2")
+    assert not kept_configs["control"].keep_depth_spread   # the control has no L_pc: its run is the one without
+    assert kept_configs["control"].out == str(tmp_path / "finetune_start_pose_motion_start" / "control_seed2")
 
 
 def test_table_means_spread_and_relative_change():
@@ -339,13 +346,14 @@ def test_plnet_ablate_records_the_command_as_typed_with_placeholders_for_its_fol
                      "--pose-translation-scale", "0.01", "--pose-refine", "0", "--name", "ablation_selfsup",
                      "--work", str(tmp_path / "w"), "--out", str(tmp_path / "w" / "out")]) == 0
     assert cli.main(["ablate", "--steps", "3", "--planar-param", "disparity", "--prior-scale", "0.25",
-                     "--lr-decay-epochs", "4"]) == 0
+                     "--lr-decay-epochs", "4", "--keep-depth-spread"]) == 0
     assert cli.main(["ablate", "--steps", "3", "--rows", "c"]) == 0
     (budget, rows, command, note, name), second, third, fourth = calls
     # without --rows: the seven rows that the ablations recorded without it trained; (c) by name
     assert (second[1], fourth[1]) == (("b", "d", "e", "f", "h", "j", "l"), ("c",))
     assert (third[0].prior_scale, third[0].planar_param, budget.prior_scale) == (0.25, "disparity", 1.0)
     assert (third[0].lr_decay_epochs, budget.lr_decay_epochs) == ((4,), ())
+    assert (third[0].keep_depth_spread, budget.keep_depth_spread) == (True, False)
     assert second[2].endswith("--name ablation_selfsup --work WORK --out OUT") and str(tmp_path) not in second[2]
     assert command == "plnet ablate --steps 3 --rows b l --note 'two words' --no-progress"
     assert (budget.steps, rows, note, name, budget.camera) == (3, ("b", "l"), "two words", "ablation_synthetic", "walk")

@@ -53,6 +53,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="L_pc and L_lc cannot squeeze each image's depth contrast in the rows that have them "
                              "(TrainConfig.hold_depth_contrast; default off: the paper); such runs keep folders of "
                              "their own in WORK")
+    parser.add_argument("--keep-depth-spread", action="store_true",
+                        help="L_pc's and L_lc's weight gradient may not lower the predicted depth's spread in the rows "
+                             "that have them (TrainConfig.keep_depth_spread; default off: the paper); such runs keep "
+                             "folders of their own in WORK")
     parser.add_argument("--lr-decay-epochs", type=int_at_least(1), nargs="+", default=list(defaults.lr_decay_epochs),
                         help="multiply the learning rate by 0.1 after each of these epochs in every run (default: "
                              "constant; the paper decays after 15 of 20 epochs); such runs keep folders of their own "
@@ -76,7 +80,8 @@ def main(args: argparse.Namespace) -> int:
     budget = AblationBudget(**budget_arguments(args), seeds=tuple(args.seeds), test_images=args.test_images,
                             device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
                             motion_row=args.motion_row, prior_scale=args.prior_scale,
-                            hold_depth_contrast=args.hold_depth_contrast, lr_decay_epochs=tuple(args.lr_decay_epochs),
+                            hold_depth_contrast=args.hold_depth_contrast,
+                            keep_depth_spread=args.keep_depth_spread, lr_decay_epochs=tuple(args.lr_decay_epochs),
                             **{name: getattr(args, name, None) for name in POSE_PATH})
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
                           recorded_command(getattr(args, "command_line", ""), WORK=args.work, OUT=args.out),

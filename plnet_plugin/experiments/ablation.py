@@ -56,7 +56,8 @@ def run_folder_name(row: str, seed: int, budget: AblationBudget) -> str:
     - ``_planar-disparity`` for ``planar_param="disparity"``, ``_planar-bounds`` for
       ``planar_bounds`` and ``_planar-initD`` for ``planar_init_depth=D``, on the planar rows;
     - ``_priors-xS`` for ``prior_scale=S``, on the rows with priors;
-    - ``_hold-contrast`` for ``hold_depth_contrast``, on the rows with L_pc or L_lc;
+    - ``_hold-contrast`` for ``hold_depth_contrast`` and ``_keep-spread`` for
+      ``keep_depth_spread``, on the rows with L_pc or L_lc;
     - ``_lr-decayE`` for ``lr_decay_epochs=(E,)`` (``E1-E2`` for several), on every row;
     - ``_motion_R`` for ``motion_row=R``, on every row.
 
@@ -78,6 +79,8 @@ def run_folder_name(row: str, seed: int, budget: AblationBudget) -> str:
         tags.append(f"priors-x{budget.prior_scale:g}")
     if budget.hold_depth_contrast and (ROWS[row]["w_pc"] or ROWS[row]["w_lc"]):
         tags.append("hold-contrast")
+    if budget.keep_depth_spread and (ROWS[row]["w_pc"] or ROWS[row]["w_lc"]):
+        tags.append("keep-spread")
     if budget.lr_decay_epochs:
         tags.append("lr-decay" + "-".join(str(e) for e in budget.lr_decay_epochs))
     if budget.motion_row is not None:

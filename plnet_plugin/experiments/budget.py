@@ -114,6 +114,8 @@ class AblationBudget:
             photometric loss keep theirs; :func:`~plnet_plugin.experiments.rows.row_overrides`).
         hold_depth_contrast: ``TrainConfig.hold_depth_contrast`` of the rows with L_pc or L_lc:
             those terms cannot squeeze the depth contrast (default off: the paper).
+        keep_depth_spread: ``TrainConfig.keep_depth_spread`` of the rows with L_pc or L_lc: their
+            weight gradient may not lower the depth's spread (default off: the paper).
         lr_decay_epochs: ``TrainConfig.lr_decay_epochs`` of every run: the learning rate times 0.1
             after each of these epochs (default none: a constant rate; the paper decays once, after
             epoch 15 of 20).
@@ -150,6 +152,7 @@ class AblationBudget:
     motion_row: str | None = None
     prior_scale: float = 1.0
     hold_depth_contrast: bool = False
+    keep_depth_spread: bool = False
     lr_decay_epochs: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
