@@ -299,6 +299,10 @@ def test_finetune_arms_start_from_the_start_weights_with_their_rows(tmp_path):
     assert kept_configs["d"].out == str(tmp_path / "finetune_start_pose_motion_start_keep_spread" / "d_seed2")
     assert not kept_configs["control"].keep_depth_spread   # the control has no L_pc: its run is the one without
     assert kept_configs["control"].out == str(tmp_path / "finetune_start_pose_motion_start" / "control_seed2")
+    against_start = module.arm_config("planar", 2, kept, tmp_path, tmp_path, start, 0, False, motion="start",
+                                      spread_reference="motion")
+    assert against_start.spread_reference == "motion" and against_start.keep_depth_spread
+    assert against_start.out == str(tmp_path / "finetune_start_pose_motion_start_keep_spread_motion" / "planar_seed2")
 
 
 def test_table_means_spread_and_relative_change():

@@ -101,3 +101,32 @@ def test_ablation_rows_warped_with_a_reference_say_so_in_their_config(tmp_path):
     config = ablation.row_config("l", 0, budget, tmp_path, tmp_path / "l", progress=False, motion_from=tmp_path / "m.pt")
     assert config.motion_from == str(tmp_path / "m.pt")
     assert ablation.row_config("l", 0, budget, tmp_path, tmp_path / "l", progress=False).motion_from is None
+
+
+def test_keep_depth_spread_against_the_reference_keeps_the_slope_on_its_depth(tmp_path, video, reference):
+    """spread_reference='motion': the projection gets the reference's depth, of the run's depth's
+    shape; with 'own' it gets none."""
+    import plnet_plugin.baseline.trainer as trainer_module
+
+    seen = []
+    original = trainer_module.backward_keeping_spread
+
+    def spy(total, consistency, depth, params, scale, reference):
+        seen.append((depth.shape, None if reference is None else reference.shape))
+        return original(total, consistency, depth, params, scale, reference)
+
+    removed = {}
+    for kept in ("own", "motion"):
+        run = Trainer(tiny_config(tmp_path / kept, video, method="plnet", num_plane_sets=32, num_line_sets=16,
+                                  pose_refine=1, motion_from=str(reference), keep_depth_spread=True,
+                                  spread_reference=kept))
+        batch = next(iter(run.make_loader(0, 0)))
+        trainer_module.backward_keeping_spread = spy
+        try:
+            removed[kept] = run.train_step(batch)["spread_projection/removed"]
+        finally:
+            trainer_module.backward_keeping_spread = original
+    assert seen[0][1] is None and seen[1][1] == seen[1][0]
+    assert all(0 <= share <= 1 for share in removed.values())
+    with pytest.raises(ValueError, match="spread_reference"):
+        TrainConfig(method="plnet", keep_depth_spread=True, spread_reference="motion").resolve()

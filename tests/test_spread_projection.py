@@ -8,7 +8,7 @@ import torch
 from tiny_run import tiny_config
 
 import plnet_plugin as pp
-from plnet_plugin.baseline.spread_projection import backward_keeping_spread, depth_spread
+from plnet_plugin.baseline.spread_projection import backward_keeping_spread, depth_contrast_to, depth_spread
 from plnet_plugin.baseline.trainer import Trainer
 
 K = torch.tensor([[[20.0, 0, 8], [0, 20.0, 6], [0, 0, 1]]])
@@ -87,3 +87,23 @@ def test_keep_depth_spread_reaches_the_ablation_runs_and_their_folders(tmp_path)
     configs = {row: ablation.row_config(row, 0, budget, tmp_path, tmp_path / row, progress=False) for row in "bdl"}
     assert configs["d"].keep_depth_spread and configs["l"].keep_depth_spread and not configs["b"].keep_depth_spread
     assert not ablation.row_config("l", 0, AblationBudget(steps=7), tmp_path, tmp_path / "l", progress=False).keep_depth_spread
+
+
+def test_the_slope_against_a_reference_is_the_power_between_the_two_depths():
+    reference = torch.rand(2, 1, 6, 8, generator=torch.Generator().manual_seed(0)) * 4 + 0.5
+    assert float(depth_contrast_to(3.0 * reference ** 0.4, reference)) == pytest.approx(0.4, abs=1e-5)
+    assert float(depth_contrast_to(reference, reference)) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_against_a_reference_the_projection_keeps_the_slope_not_the_spread():
+    net, image = small_depth_net(), torch.rand(1, 3, 12, 16)
+    total, consistency, depth = losses(net, image)
+    reference = torch.exp(torch.linspace(0.0, 1.0, 16)).view(1, 1, 1, 16).expand(1, 1, 12, 16).contiguous()
+    g_pc, g_rest = grads(net, consistency), grads(net, total - consistency)
+    g_slope = grads(net, depth_contrast_to(depth, reference))
+    backward_keeping_spread(total, consistency, depth, list(net.parameters()), reference=reference)
+    projected = torch.cat([p.grad.flatten() for p in net.parameters()]) - g_rest
+    if float(g_pc @ g_slope) > 0:
+        assert abs(float(projected @ g_slope)) < 1e-5 * float(g_pc.norm() * g_slope.norm())
+    else:
+        assert torch.allclose(projected, g_pc, atol=1e-7, rtol=1e-5)

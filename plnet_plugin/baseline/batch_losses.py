@@ -91,8 +91,9 @@ def batch_losses(model: nn.Module, batch: dict[str, Any], cfg: TrainConfig, pm: 
     depths, warp_depths = _warp_depths(heads, batch, cfg, (H, W))
     terms: dict[str, torch.Tensor] = {}
     alignment = None
+    reference_depth = None
     if motion_reference is not None:
-        reference = motion_reference.motion(color, K, offsets)
+        reference, reference_depth = motion_reference.predict(color, K, offsets)
         terms["L_pose"] = motion_distillation(poses, reference, cfg.pose_translation_scale)
         network_poses, poses = poses, reference
     elif cfg.pose == "net" and cfg.pose_refine:
@@ -109,6 +110,8 @@ def batch_losses(model: nn.Module, batch: dict[str, Any], cfg: TrainConfig, pm: 
                "warped": warped.view(B, S, *warped.shape[1:]), "poses": poses, "K": K}
         if "L_pose" in terms:
             out["network_poses"] = network_poses
+        if reference_depth is not None:
+            out["reference_depth"] = reference_depth
         if alignment is not None:
             out["alignment"] = alignment
         hook.plnet_after_geometry(outputs=out, batch=batch, scale=s, config=cfg)

@@ -137,6 +137,9 @@ class TrainConfig:
                                           "that do not lower the predicted log depth's spread: their weight "
                                           "gradient loses its component along the spread's gradient where it "
                                           "points that way (single process; off: the paper)")
+    spread_reference: str = _opt("own", "what keep_depth_spread keeps: own, the predicted log depth's spread; "
+                                        "motion, its least-squares slope against the log depth of the frozen "
+                                        "--motion-from run (the start of a fine-tuning)", ("own", "motion"))
     num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
     prior_cache: bool = _opt(True, "read the prior label maps cached by plnet priors (missing ones are computed, "
@@ -234,6 +237,9 @@ class TrainConfig:
                              "init: it takes neither planar_init_depth nor planar_bounds")
         if self.motion_from is not None and self.pose != "net":
             raise ValueError(f"motion_from replaces the pose network's motion; it needs pose='net', got {self.pose!r}")
+        if self.spread_reference == "motion" and (self.motion_from is None or not self.keep_depth_spread):
+            raise ValueError("spread_reference='motion' measures keep_depth_spread against the depth of the "
+                             "--motion-from run; it needs keep_depth_spread and motion_from")
         if self.pose_refine is not None and self.pose_refine < 0:
             raise ValueError(f"pose_refine must be >= 0, got {self.pose_refine}")
         if self.keep_checkpoints is not None and self.keep_checkpoints < 0:

@@ -106,7 +106,9 @@ def plnet_after_geometry(outputs: dict[str, Any], batch: dict[str, Any], scale: 
             ``pose_refine``, ``"poses"`` are the refined motions, ``"network_poses"`` the pose
             network's and ``"alignment"`` the
             :class:`~plnet_plugin.baseline.direct_alignment.Alignment` (per-pair accepted steps
-            and failures). Plugins may add keys; the return value is ignored.
+            and failures); with ``motion_from``, ``"poses"`` are the frozen reference's motions and
+            ``"reference_depth"`` (B,1,H,W) the reference's depth they were aligned on. Plugins
+            may add keys; the return value is ignored.
         batch: the batch on the device.
         scale: the decoder scale s.
         config: the resolved ``TrainConfig``.

@@ -44,7 +44,8 @@ class MotionReference:
         ``motion(color, K, offsets)`` with ``color`` (B, F, 3, H, W) in [0, 1], target frame
         first, and ``K`` (B, 3, 3) returns the target-to-source motions (B, F-1, 4, 4), float32,
         without gradient, the translation in units of the reference's warp depth (its depth
-        divided by the per-image mean where its ``normalise_depth`` is on).
+        divided by the per-image mean where its ``normalise_depth`` is on). ``predict`` returns
+        that motion and the warp depth it was aligned on, (B, 1, H, W).
     """
 
     def __init__(self, model: torch.nn.Module, config, iterations: int):
@@ -58,8 +59,11 @@ class MotionReference:
         self.model.to(device)
         return self
 
-    @torch.no_grad()
     def motion(self, color: torch.Tensor, K: torch.Tensor, offsets: Sequence[int]) -> torch.Tensor:
+        return self.predict(color, K, offsets)[0]
+
+    @torch.no_grad()
+    def predict(self, color: torch.Tensor, K: torch.Tensor, offsets: Sequence[int]) -> tuple[torch.Tensor, torch.Tensor]:
         heads, guess = self.model(color, K, offsets)
         depth = heads[self.config.scales[0]]["depth"].float()
         if depth.shape[-2:] != color.shape[-2:]:
@@ -68,8 +72,8 @@ class MotionReference:
             depth = depth / depth.mean(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
         guess = guess.float()
         if not self.iterations:
-            return guess
-        return refine_motion(color[:, 0], color[:, 1:], depth, guess, K, iterations=self.iterations).motion
+            return guess, depth
+        return refine_motion(color[:, 0], color[:, 1:], depth, guess, K, iterations=self.iterations).motion, depth
 
 
 def load_motion_reference(config, pm) -> MotionReference:

@@ -41,15 +41,27 @@ def depth_spread(depth: torch.Tensor) -> torch.Tensor:
     return centred.square().mean(dim=(1, 2, 3)).sqrt().mean()
 
 
+def depth_contrast_to(depth: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+    """Mean over images of the least-squares slope of log ``depth`` against log ``reference``
+    (both (B, 1, H, W)): cov / var per image, 1 where ``depth`` keeps the reference's range."""
+    log_depth, log_reference = (d.clamp_min(1e-7).log() for d in (depth, reference))
+    centred = log_depth - log_depth.mean(dim=(1, 2, 3), keepdim=True)
+    centred_reference = log_reference - log_reference.mean(dim=(1, 2, 3), keepdim=True)
+    slope = (centred * centred_reference).mean(dim=(1, 2, 3)) / centred_reference.square().mean(dim=(1, 2, 3))
+    return slope.mean()
+
+
 def backward_keeping_spread(
     total: torch.Tensor,
     consistency: torch.Tensor,
     depth: torch.Tensor,
     params: Sequence[torch.Tensor],
     scale: Callable[[torch.Tensor], torch.Tensor] = lambda loss: loss,
+    reference: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Accumulate into ``params``' ``.grad`` the gradient of ``total`` with the part of
-    ``consistency``'s gradient that lowers :func:`depth_spread` of ``depth`` projected out.
+    ``consistency``'s gradient that lowers :func:`depth_spread` of ``depth`` projected out (with
+    ``reference``, :func:`depth_contrast_to` that reference instead).
 
     Args:
         total: scalar loss, ``consistency`` included.
@@ -57,6 +69,10 @@ def backward_keeping_spread(
         depth: (B, 1, H, W) predicted depth, in the graph of ``params``.
         params: the depth network's parameters; ``consistency`` and ``depth`` depend on no others.
         scale: applied to each loss before it is differentiated (a ``GradScaler``'s ``scale``).
+        reference: (B, 1, H, W) depth of a frozen network on the same images (without gradient),
+            e.g. the start of a fine-tuning; the measure kept is then the slope of ``depth``'s
+            log against the reference's, which a spread made of structure the reference does not
+            have cannot keep up.
 
     Returns:
         Scalar tensor (no host sync): the fraction of the consistency gradient's squared norm that
@@ -64,7 +80,8 @@ def backward_keeping_spread(
     """
     params = [p for p in params if p.requires_grad]
     consistency_grads = torch.autograd.grad(scale(consistency), params, retain_graph=True, allow_unused=True)
-    spread_grads = torch.autograd.grad(depth_spread(depth), params, retain_graph=True, allow_unused=True)
+    kept = depth_spread(depth) if reference is None else depth_contrast_to(depth, reference.detach())
+    spread_grads = torch.autograd.grad(kept, params, retain_graph=True, allow_unused=True)
     pairs = [(p, g, torch.zeros_like(g) if s is None else s)
              for p, g, s in zip(params, consistency_grads, spread_grads) if g is not None]
     removed = torch.zeros((), device=depth.device)

@@ -304,8 +304,11 @@ class Trainer:
             self.nonfinite_streak = 0
             consistency = [terms[name] for name in CONSISTENCY_TERMS if name in terms]
             if self.cfg.keep_depth_spread and consistency:
-                removed = backward_keeping_spread(total, sum(consistency), outputs[self.cfg.scales[0]]["depth"],
-                                                  list(self.model.depth.parameters()), self.scaler.scale)
+                first = outputs[self.cfg.scales[0]]
+                removed = backward_keeping_spread(total, sum(consistency), first["depth"],
+                                                  list(self.model.depth.parameters()), self.scaler.scale,
+                                                  first.get("reference_depth") if self.cfg.spread_reference == "motion"
+                                                  else None)
                 if log:
                     scalars["spread_projection/removed"] = float(removed)
             else:
