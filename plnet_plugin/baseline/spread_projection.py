@@ -18,7 +18,6 @@ Example:
     >>> depth = torch.exp(w[0] * torch.tensor([-1.0, 1.0, 0.0, 0.0]) + w[1] * torch.tensor([0.0, 0.0, -1.0, 1.0]))
     >>> depth = depth.view(1, 1, 2, 2)
     >>> consistency = depth_spread(depth)          # a term that only a squeeze lowers
-    >>> before = float(consistency)
     >>> _ = backward_keeping_spread(consistency, consistency, depth, [w])
     >>> float(w.grad.abs().max()) < 1e-6           # nothing of it is left
     True
