@@ -26,6 +26,7 @@ import torch
 from plnet_plugin.baseline.checkpoint import load_depth_model
 from plnet_plugin.data.sequence import SyntheticIndoor
 from plnet_plugin.geometry import pixel_rays
+from plnet_plugin.priors.sampler import PriorMaskSampler
 
 
 def split_batch(root: Path, split: str, height: int, width: int, every: int,
@@ -70,12 +71,26 @@ def run_weights(run: Path) -> Path:
     return run / "model.pt" if (run / "model.pt").is_file() else run / "checkpoints" / "last.pt"
 
 
+def load_run(run: Path) -> torch.nn.Module:
+    """A run's depth network (:func:`run_weights`) on the CPU, in eval mode."""
+    model, _ = load_depth_model(run_weights(run), map_location="cpu")
+    return model.eval()
+
+
 def predict(run: Path, batch: dict) -> dict:
     """Scale-0 outputs (``depth``, and ``raw`` for the planar head) of a run's weights on ``batch``, on the CPU."""
-    model, _ = load_depth_model(run_weights(run), map_location="cpu")
-    model.eval()
+    model = load_run(run)
     with torch.no_grad():
         return model(batch["color"], batch["K"])[0]
+
+
+def add_pseudo_labels(batch: dict) -> None:
+    """Put the pseudo labels that training draws its sets from (superpixels and LSD lines of the
+    paper's parameters, computed afresh) into ``batch`` as ``plane_labels`` and ``line_labels``."""
+    labeller = PriorMaskSampler(cache=False)
+    pseudo = [labeller.labels(image) for image in batch["color"]]
+    batch["plane_labels"] = torch.stack([torch.from_numpy(plane).long() for plane, _ in pseudo])
+    batch["line_labels"] = torch.stack([torch.from_numpy(line).long() for _, line in pseudo])
 
 
 def diagnose(run: Path, batch: dict) -> dict:

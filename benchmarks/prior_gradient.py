@@ -25,13 +25,11 @@ from pathlib import Path
 
 import torch
 
-from diagnose_planar_head import depth_contrast, run_weights, split_batch, write_report
-from plnet_plugin.baseline.checkpoint import load_depth_model
+from diagnose_planar_head import add_pseudo_labels, depth_contrast, load_run, split_batch, write_report
 from plnet_plugin.baseline.spread_projection import depth_spread
 from plnet_plugin.geometry import backproject, pixel_rays
 from plnet_plugin.losses.line import line_consistency
 from plnet_plugin.losses.plane import plane_consistency
-from plnet_plugin.priors.sampler import PriorMaskSampler
 from plnet_plugin.sampling import LINE_SET_SIZE, PLANE_SET_SIZE, sample_point_sets
 
 TERMS = {"L_pc": (plane_consistency, PLANE_SET_SIZE, 512, "plane_labels"),
@@ -85,10 +83,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/prior_gradient.json"))
     args = parser.parse_args()
     batch = split_batch(args.data, "train", args.height, args.width, args.every)
-    labeller = PriorMaskSampler(cache=False)
-    pseudo = [labeller.labels(image) for image in batch["color"]]
-    batch["plane_labels"] = torch.stack([torch.from_numpy(plane).long() for plane, _ in pseudo])
-    batch["line_labels"] = torch.stack([torch.from_numpy(line).long() for _, line in pseudo])
+    add_pseudo_labels(batch)
     generator = torch.Generator().manual_seed(args.seed)
     keysets = {term: sample_point_sets(batch[key], num_sets, set_size, generator=generator)
                for term, (_, set_size, num_sets, key) in TERMS.items()}
@@ -96,9 +91,7 @@ def main() -> None:
     rows = []
     print(f"{'run':>28} {'spread':>6} {'term':>4} {'map':>7} {'weights':>7} {'contrast':>8} {'removed':>7}")
     for run in args.runs:
-        model, _ = load_depth_model(run_weights(run), map_location="cpu")
-        model.eval()
-        row = {"run": "/".join(run.parts[-2:])} | weight_cosines(model, batch, rays, keysets)
+        row = {"run": "/".join(run.parts[-2:])} | weight_cosines(load_run(run), batch, rays, keysets)
         rows.append(row)
         for term in TERMS:
             print(f"{row['run']:>28} {row['spread']:>6.3f} {term:>4} {row['map'][term]:>+7.3f} "

@@ -24,12 +24,11 @@ from pathlib import Path
 
 import torch
 
-from diagnose_planar_head import predict, split_batch, write_report
+from diagnose_planar_head import add_pseudo_labels, predict, split_batch, write_report
 from plnet_plugin.geometry import backproject, pixel_rays
 from plnet_plugin.losses.line import triangle_area2
 from plnet_plugin.losses.plane import tetrahedron_volume6
 from plnet_plugin.losses.point_sets import gather_sets, normalize_by_mean_depth
-from plnet_plugin.priors.sampler import PriorMaskSampler
 from plnet_plugin.sampling import LINE_SET_SIZE, PLANE_SET_SIZE, sample_point_sets
 
 #: term -> (residual of a set, set size, sets per image, pseudo-label key, exact-label key)
@@ -69,10 +68,7 @@ def main() -> None:
     args = parser.parse_args()
     batch = split_batch(args.data, args.split, args.height, args.width, args.every,
                         keys=("color", "K", "depth_gt", "plane_gt", "line_gt"))
-    labeller = PriorMaskSampler(cache=False)
-    pseudo = [labeller.labels(image) for image in batch["color"]]
-    batch["plane_labels"] = torch.stack([torch.from_numpy(plane).long() for plane, _ in pseudo])
-    batch["line_labels"] = torch.stack([torch.from_numpy(line).long() for _, line in pseudo])
+    add_pseudo_labels(batch)
     generator = torch.Generator().manual_seed(args.seed)
     draws = {}
     for term, (_, set_size, num_sets, pseudo_key, exact_key) in TERMS.items():
