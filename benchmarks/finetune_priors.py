@@ -73,7 +73,7 @@ def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path
     if motion == "start":
         overrides["motion_from"] = str(start)
     kept = tune.keep_depth_spread and arm != "control"
-    if kept and spread_reference != "own":
+    if kept:
         overrides |= {"keep_depth_spread": True, "spread_reference": spread_reference}
     folder = (RUN_FOLDERS[pose] + ("" if tune.pose_refine is None else f"_pose_refine{tune.pose_refine}")
               + ("_motion_start" if motion == "start" else "")

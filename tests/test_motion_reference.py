@@ -103,7 +103,7 @@ def test_ablation_rows_warped_with_a_reference_say_so_in_their_config(tmp_path):
     assert ablation.row_config("l", 0, budget, tmp_path, tmp_path / "l", progress=False).motion_from is None
 
 
-def test_keep_depth_spread_against_the_reference_keeps_the_slope_on_its_depth(tmp_path, video, reference):
+def test_keep_depth_spread_against_the_reference_keeps_the_slope_on_its_depth(tmp_path, video, reference, monkeypatch):
     """spread_reference='motion': the projection gets the reference's depth, of the run's depth's
     shape; with 'own' it gets none."""
     import plnet_plugin.baseline.trainer as trainer_module
@@ -121,11 +121,9 @@ def test_keep_depth_spread_against_the_reference_keeps_the_slope_on_its_depth(tm
                                   pose_refine=1, motion_from=str(reference), keep_depth_spread=True,
                                   spread_reference=kept))
         batch = next(iter(run.make_loader(0, 0)))
-        trainer_module.backward_keeping_spread = spy
-        try:
+        with monkeypatch.context() as patch:
+            patch.setattr(trainer_module, "backward_keeping_spread", spy)
             removed[kept] = run.train_step(batch)["spread_projection/removed"]
-        finally:
-            trainer_module.backward_keeping_spread = original
     assert seen[0][1] is None and seen[1][1] == seen[1][0]
     assert all(0 <= share <= 1 for share in removed.values())
     with pytest.raises(ValueError, match="spread_reference"):
