@@ -16,7 +16,8 @@ the start's that the priors cannot move (runs in that folder with ``_motion_star
 ``--keep-depth-spread`` gives the arms with L_pc and L_lc ``TrainConfig.keep_depth_spread``
 (:mod:`plnet_plugin.baseline.spread_projection`; their runs in that folder with ``_keep_spread``,
 the control's where it was); with ``--spread-reference motion`` (and ``--motion start``) what
-they keep is the slope of their log depth against the frozen start's (``_keep_spread_motion``):
+they keep is the slope of their log depth against the frozen start's (``_keep_spread_motion``).
+``--w-lc W`` sets L_lc's weight in the arms with priors (runs with ``_wlcW``; the control reused):
 
 - ``control``: row (b) continued (disparity head, L_pe + L_ds);
 - ``d``: the same disparity head plus L_pc and L_lc (Table 3 row (d)), what ``with_priors`` and
@@ -44,7 +45,7 @@ import sys
 import time
 from pathlib import Path
 
-from plnet_plugin.arguments import int_at_least
+from plnet_plugin.arguments import int_at_least, positive_float
 from plnet_plugin.experiments.ablation import row_config, run_folder_name
 from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table, relative_change, result_rows
@@ -62,12 +63,17 @@ RUN_FOLDERS = {"start": "finetune_start_pose", "fresh": "finetune"}
 
 
 def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path, start: Path, prior_warmup: int,
-               progress: bool = True, pose: str = "start", motion: str = "own", spread_reference: str = "own"):
+               progress: bool = True, pose: str = "start", motion: str = "own", spread_reference: str = "own",
+               w_lc: float | None = None):
     """The resolved TrainConfig of one fine-tuning run: the arm's Table 3 row under ``tune`` (whose
     ``planar_param`` the planar arm takes), started from the depth weights ``start`` and, with
     ``pose`` ``"start"``, from the pose network beside them (``pose.pt``); with ``motion``
-    ``"start"`` the warp takes the frozen start's motion (``motion_from``)."""
+    ``"start"`` the warp takes the frozen start's motion (``motion_from``); ``w_lc`` (None: the
+    row's 0.5) is L_lc's weight in the arms with priors."""
     overrides = {**ROWS[ARMS[arm]], "init": str(start)}
+    line_weight = w_lc is not None and arm != "control"
+    if line_weight:
+        overrides["w_lc"] = w_lc
     if pose == "start":
         overrides["init_pose"] = str(start.parent / "pose.pt")
     if motion == "start":
@@ -77,7 +83,8 @@ def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path
         overrides |= {"keep_depth_spread": True, "spread_reference": spread_reference}
     folder = (RUN_FOLDERS[pose] + ("" if tune.pose_refine is None else f"_pose_refine{tune.pose_refine}")
               + ("_motion_start" if motion == "start" else "")
-              + ("_keep_spread" if kept else "") + (f"_{spread_reference}" if kept and spread_reference != "own" else ""))
+              + ("_keep_spread" if kept else "") + (f"_{spread_reference}" if kept and spread_reference != "own" else "")
+              + (f"_wlc{w_lc:g}" if line_weight else ""))
     return train_config(overrides, seed, tune, data, work / folder / f"{arm}_seed{seed}", progress,
                         prior_warmup=prior_warmup)
 
@@ -109,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--spread-reference", choices=("own", "motion"), default="own",
                         help="with --keep-depth-spread: keep the arms' own log-depth spread (default) or, with "
                              "--motion start, the slope of their log depth against the frozen start's")
+    parser.add_argument("--w-lc", type=positive_float, default=None, metavar="W",
+                        help="L_lc's weight in the arms with priors (default: the row's, 0.5); runs in that folder "
+                             "with _wlcW")
     parser.add_argument("--train-only", action="store_true",
                         help="train the start and the listed runs, evaluate nothing and write no results (to split "
                              "the runs over processes that share --work; a last call without it evaluates them)")
@@ -124,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity",
                                pose_refine=args.pose_refine, keep_depth_spread=args.keep_depth_spread)
     configs = {(arm, seed): arm_config(arm, seed, tune, data, args.work, start, args.prior_warmup, args.progress,
-                                       args.pose, args.motion, args.spread_reference)
+                                       args.pose, args.motion, args.spread_reference, args.w_lc)
                for seed in args.seeds for arm in args.arms}
     if args.train_only:
         for config in configs.values():
@@ -138,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
               "finetune": {"steps": args.steps, "seeds": args.seeds, "prior_warmup": args.prior_warmup,
                            "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": args.pose,
                            "pose_refine": args.pose_refine, "motion": args.motion,
-                           "keep_depth_spread": args.keep_depth_spread, "spread_reference": args.spread_reference}}
+                           "keep_depth_spread": args.keep_depth_spread, "spread_reference": args.spread_reference,
+                           "w_lc": args.w_lc}}
     report["budget"] = dataclasses.asdict(tune)
     for (arm, seed), config in configs.items():
         evaluation = evaluate_checkpoint(train_run(config), data, tune, args.progress, prior_cache=labels)
@@ -159,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         pose += ("; L_pc and L_lc may not lower the depth's spread (keep_depth_spread)" if args.spread_reference == "own"
                  else "; L_pc and L_lc may not lower the slope of the depth against the start's (keep_depth_spread, "
                       "spread_reference motion)")
+    if args.w_lc is not None:
+        pose += f"; L_lc's weight {args.w_lc:g}"
     priors = f"ramped in over {args.prior_warmup} steps" if args.prior_warmup else "at full weight from the first step"
     text = [f"# Fine-tuning a trained (b) network with the priors\n\nCommand: `{report['command']}`\n",
             f"Start: row (b), seed {args.start_seed}, {args.start_steps} steps; every arm continues {args.steps} steps "

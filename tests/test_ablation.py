@@ -303,6 +303,11 @@ def test_finetune_arms_start_from_the_start_weights_with_their_rows(tmp_path):
                                       spread_reference="motion")
     assert against_start.spread_reference == "motion" and against_start.keep_depth_spread
     assert against_start.out == str(tmp_path / "finetune_start_pose_motion_start_keep_spread_motion" / "planar_seed2")
+    lines = {arm: module.arm_config(arm, 2, kept, tmp_path, tmp_path, start, 0, False, motion="start",
+                                    spread_reference="motion", w_lc=1.0) for arm in module.ARMS}
+    assert lines["d"].w_lc == 1.0 and lines["d"].w_pc == 2.0 and lines["planar"].w_lc == 1.0
+    assert lines["d"].out == str(tmp_path / "finetune_start_pose_motion_start_keep_spread_motion_wlc1" / "d_seed2")
+    assert lines["control"].w_lc == 0 and lines["control"].out == kept_configs["control"].out   # the same control
 
 
 def test_table_means_spread_and_relative_change():
