@@ -23,7 +23,9 @@ they keep is the slope of their log depth against the frozen start's (``_keep_sp
 - ``d``: the same disparity head plus L_pc and L_lc (Table 3 row (d)), what ``with_priors`` and
   the Monodepth2 adapter add to a user's network;
 - ``planar``: the planar head of ``--planar-param disparity`` with L_cos, L_pc and L_lc (row (l)),
-  whose first prediction is the start's depth exactly (``PlanarHead.from_disparity_conv``).
+  whose first prediction is the start's depth exactly (``PlanarHead.from_disparity_conv``);
+- ``e`` and ``f`` (only with ``--arms``): that planar head with L_pe alone, and with L_cos, which
+  split the planar arm's cost into the head's, L_cos's and L_pc/L_lc's.
 
 Every run and the start are evaluated on the 32 held-out rooms under both protocols. Writes
 ``OUT/NAME.json`` (``start``: the start's rows; ``arms``: {arm: per-seed rows}; ``budget``,
@@ -52,10 +54,14 @@ from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table, relat
 from plnet_plugin.experiments.runs import (evaluate_checkpoint, prepare_data, recorded_command, train_config,
                                            train_run)
 
-#: arm -> the Table 3 row it continues as
-ARMS = {"control": "b", "d": "d", "planar": "l"}
+#: arm -> the Table 3 row it continues as; ``e`` and ``f`` split the planar arm's cost into its
+#: head (L_pe alone) and L_cos
+ARMS = {"control": "b", "d": "d", "planar": "l", "e": "e", "f": "f"}
+#: the arms run without ``--arms``
+DEFAULT_ARMS = ("control", "d", "planar")
 LABELS = {"start": "start: (b) after the start's steps", "control": "control: (b) continued",
-          "d": "(d): disparity head + L_pc + L_lc", "planar": "planar: PlanarHead (disparity) + L_cos + L_pc + L_lc"}
+          "d": "(d): disparity head + L_pc + L_lc", "planar": "planar: PlanarHead (disparity) + L_cos + L_pc + L_lc",
+          "e": "(e): PlanarHead (disparity), L_pe only", "f": "(f): PlanarHead (disparity) + L_cos"}
 
 
 #: --pose -> the folder under WORK of the fine-tuning runs
@@ -71,14 +77,15 @@ def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path
     ``"start"`` the warp takes the frozen start's motion (``motion_from``); ``w_lc`` (None: the
     row's 0.5) is L_lc's weight in the arms with priors."""
     overrides = {**ROWS[ARMS[arm]], "init": str(start)}
-    line_weight = w_lc is not None and arm != "control"
+    consistency = bool(overrides["w_pc"] or overrides["w_lc"])
+    line_weight = w_lc is not None and bool(overrides["w_lc"])
     if line_weight:
         overrides["w_lc"] = w_lc
     if pose == "start":
         overrides["init_pose"] = str(start.parent / "pose.pt")
     if motion == "start":
         overrides["motion_from"] = str(start)
-    kept = tune.keep_depth_spread and arm != "control"
+    kept = tune.keep_depth_spread and consistency
     if kept:
         overrides |= {"keep_depth_spread": True, "spread_reference": spread_reference}
     folder = (RUN_FOLDERS[pose] + ("" if tune.pose_refine is None else f"_pose_refine{tune.pose_refine}")
@@ -96,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--name", default="finetune_priors", help="file name stem of the results")
     parser.add_argument("--steps", type=int, default=200, help="fine-tuning steps of every arm")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="fine-tuning seeds")
-    parser.add_argument("--arms", nargs="+", choices=list(ARMS), default=list(ARMS), help="arms to run")
+    parser.add_argument("--arms", nargs="+", choices=list(ARMS), default=list(DEFAULT_ARMS),
+                        help="arms to run (default: %(default)s)")
     parser.add_argument("--start-steps", type=int, default=1200, help="steps of the start run (row (b))")
     parser.add_argument("--start-seed", type=int, default=0, help="seed of the start run")
     parser.add_argument("--prior-warmup", type=int, default=0,

@@ -308,6 +308,11 @@ def test_finetune_arms_start_from_the_start_weights_with_their_rows(tmp_path):
     assert lines["d"].w_lc == 1.0 and lines["d"].w_pc == 2.0 and lines["planar"].w_lc == 1.0
     assert lines["d"].out == str(tmp_path / "finetune_start_pose_motion_start_keep_spread_motion_wlc1" / "d_seed2")
     assert lines["control"].w_lc == 0 and lines["control"].out == kept_configs["control"].out   # the same control
+    assert module.DEFAULT_ARMS == ("control", "d", "planar")   # the recorded commands without --arms
+    assert lines["e"].head == lines["f"].head == "planar" and lines["e"].planar_param == "disparity"
+    assert (lines["e"].w_smooth, lines["f"].w_smooth) == (0.0, 0.2) and lines["f"].w_pc == lines["f"].w_lc == 0
+    assert not (lines["e"].keep_depth_spread or lines["f"].keep_depth_spread)   # no L_pc / L_lc to project
+    assert lines["f"].out == str(tmp_path / "finetune_start_pose_motion_start" / "f_seed2")
 
 
 def test_table_means_spread_and_relative_change():
