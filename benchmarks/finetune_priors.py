@@ -29,7 +29,7 @@ they keep is the slope of their log depth against the frozen start's (``_keep_sp
 
 Every run and the start are evaluated on the 32 held-out rooms under both protocols. Writes
 ``OUT/NAME.json`` (``start``: the start's rows; ``arms``: {arm: per-seed rows}; ``budget``,
-``command``) and ``OUT/NAME.md``. Example, the runs split over two single-threaded processes that
+``command``, ``machine``) and ``OUT/NAME.md``. Example, the runs split over two single-threaded processes that
 share WORK, then one call that evaluates them all::
 
     OMP_NUM_THREADS=1 python benchmarks/finetune_priors.py --work WORK --arms control d --train-only &
@@ -51,8 +51,8 @@ from plnet_plugin.arguments import int_at_least, positive_float
 from plnet_plugin.experiments.ablation import row_config, run_folder_name
 from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table, relative_change, result_rows
-from plnet_plugin.experiments.runs import (evaluate_checkpoint, prepare_data, recorded_command, train_config,
-                                           train_run)
+from plnet_plugin.experiments.runs import (evaluate_checkpoint, machine, prepare_data, recorded_command,
+                                           train_config, train_run)
 
 #: arm -> the Table 3 row it continues as; ``e`` and ``f`` split the planar arm's cost into its
 #: head (L_pe alone) and L_cos
@@ -159,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
                            "keep_depth_spread": args.keep_depth_spread, "spread_reference": args.spread_reference,
                            "w_lc": args.w_lc}}
     report["budget"] = dataclasses.asdict(tune)
+    report["machine"] = machine()
     for (arm, seed), config in configs.items():
         evaluation = evaluate_checkpoint(train_run(config), data, tune, args.progress, prior_cache=labels)
         report["arms"].setdefault(arm, []).extend(result_rows(evaluation, row=arm, seed=seed))

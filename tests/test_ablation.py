@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 import pytest
+import torch
 
 from plnet_plugin import cli
 from plnet_plugin.baseline.config import TrainConfig
@@ -383,6 +384,7 @@ def test_one_step_ablation_writes_the_issue_schema(tmp_path):
                                    progress=False, command="pytest")
     saved = json.loads((tmp_path / "results" / "ablation_synthetic.json").read_text())
     assert saved["command"] == "pytest" and saved["budget"]["steps"] == 1 and saved["budget"]["camera"] == "walk"
+    assert saved["machine"]["torch"] == torch.__version__ and saved["machine"]["cpu_capability"]   # what rounds
     rows = ("const", "b", "l")
     assert {(r["row"], r["protocol"]) for r in saved["rows"]} == {(r, p) for r in rows for p in ("pseudo", "exact")}
     for row in saved["rows"]:

@@ -10,7 +10,7 @@ beside them.
 
 Outputs (in ``out``, file names starting with ``name``, default ``ablation_synthetic``): ``ablation_synthetic.json`` (``{"rows": [{"row", "seed", "protocol",
 "abs_rel", "rmse", "a1", "plane_avg_dev", "plane_ratio", "line_avg_dev", "line_ratio"}, ...],
-"command", "budget"}``), ``ablation_synthetic.md`` (Table 3's layout, mean and spread over seeds,
+"command", "budget", "machine"}``; :func:`~plnet_plugin.experiments.runs.machine`), ``ablation_synthetic.md`` (Table 3's layout, mean and spread over seeds,
 one block per protocol) and ``ablation_synthetic_points.png`` (predicted point clouds of rows b
 and l beside the ground truth, when matplotlib is installed).
 """
@@ -41,6 +41,7 @@ from plnet_plugin.experiments.rows import (
 from plnet_plugin.experiments.runs import (
     evaluate_checkpoint,
     evaluate_reference,
+    machine,
     prepare_data,
     test_dataset,
     train_config,
@@ -146,6 +147,7 @@ def run_ablation(budget: AblationBudget, out: Path, work: Path, rows: tuple[str,
         "rows": results,
         "command": command,
         "budget": dataclasses.asdict(budget),
+        "machine": machine(),
         "note": note,
         "relative_change_l_vs_b": {p: relative_change(results, p) for p in PROTOCOLS},
         "relative_change_b_vs_const": {p: relative_change(results, p, base=REFERENCE_ROW, other="b") for p in PROTOCOLS},

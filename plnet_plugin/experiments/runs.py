@@ -37,6 +37,26 @@ def recorded_command(command: str, **folders: Path) -> str:
     return command
 
 
+def machine() -> dict[str, str]:
+    """What a result depends on besides its command: the processor, the vector instructions
+    PyTorch's CPU kernels use, and the versions of torch, numpy and OpenCV. The same command on
+    another CPU or another torch rounds differently, and a run of hundreds of steps then ends at
+    other weights (other numbers within the seeds' spread), so results files record it.
+
+    Example:
+        >>> sorted(machine())
+        ['cpu_capability', 'cv2', 'numpy', 'processor', 'torch']
+    """
+    import platform
+
+    import cv2
+    import numpy as np
+
+    return {"processor": platform.processor() or platform.machine(),
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(), "torch": torch.__version__,
+            "numpy": np.__version__, "cv2": cv2.__version__}
+
+
 @contextlib.contextmanager
 def folder_lock(folder: Path) -> Iterator[None]:
     """Hold an exclusive lock on ``folder`` (``folder/.lock``, created with the folder) for the
