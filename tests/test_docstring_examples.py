@@ -32,6 +32,7 @@ MODULES = [
     "plnet_plugin.data.options",
     "plnet_plugin.data.registry",
     "plnet_plugin.objective",
+    "plnet_plugin.experiments.runs",
 ]
 
 

@@ -37,23 +37,27 @@ def recorded_command(command: str, **folders: Path) -> str:
     return command
 
 
-def machine() -> dict[str, str]:
-    """What a result depends on besides its command: the processor, the vector instructions
-    PyTorch's CPU kernels use, and the versions of torch, numpy and OpenCV. The same command on
-    another CPU or another torch rounds differently, and a run of hundreds of steps then ends at
-    other weights (other numbers within the seeds' spread), so results files record it.
+def machine() -> dict[str, str | None]:
+    """What a result depends on besides its command: the processor, the vector instructions of
+    PyTorch's CPU kernels (``cpu_capability``) and the cap on oneDNN's (``ONEDNN_MAX_CPU_ISA``;
+    None: oneDNN takes the widest the CPU has), and the versions of torch, numpy and OpenCV. On the
+    CPU the convolutions run through oneDNN, whose AVX-512 and AVX2 kernels round differently; a run
+    of hundreds of steps then ends at other weights (other numbers within the seeds' spread), so
+    results files record this (docs/training.md, "The same numbers on another machine").
 
     Example:
         >>> sorted(machine())
-        ['cpu_capability', 'cv2', 'numpy', 'processor', 'torch']
+        ['cpu_capability', 'cv2', 'numpy', 'onednn_max_cpu_isa', 'processor', 'torch']
     """
+    import os
     import platform
 
     import cv2
     import numpy as np
 
     return {"processor": platform.processor() or platform.machine(),
-            "cpu_capability": torch.backends.cpu.get_cpu_capability(), "torch": torch.__version__,
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "onednn_max_cpu_isa": os.environ.get("ONEDNN_MAX_CPU_ISA"), "torch": torch.__version__,
             "numpy": np.__version__, "cv2": cv2.__version__}
 
 
