@@ -18,11 +18,14 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import os
+import platform
 import shutil
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import torch
 
 #: TrainConfig fields that do not change what a run computes (ignored when reusing a finished run)
@@ -49,11 +52,7 @@ def machine() -> dict[str, str | None]:
         >>> sorted(machine())
         ['cpu_capability', 'cv2', 'numpy', 'onednn_max_cpu_isa', 'processor', 'torch']
     """
-    import os
-    import platform
-
     import cv2
-    import numpy as np
 
     return {"processor": platform.processor() or platform.machine(),
             "cpu_capability": torch.backends.cpu.get_cpu_capability(),
