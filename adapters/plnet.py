@@ -69,13 +69,14 @@ def objective(config):
 
     Its weights are ``w_smooth`` for L_cos when ``smoothness == "planar"`` (else 0), ``w_pc`` and
     ``w_lc``; its scales are ``config.scales``, its warm-up ``config.prior_warmup`` and
-    ``config.hold_depth_contrast`` its ``hold_depth_contrast``.
+    ``config.hold_depth_contrast`` and ``config.line_sides`` its ``hold_depth_contrast`` and
+    ``line_sides``.
     """
     from plnet_plugin.objective import PLNetPriors, PriorWeights
 
     cos = config.w_smooth if config.smoothness == "planar" else 0.0
     key = (cos, config.w_pc, config.w_lc, config.num_plane_sets, config.num_line_sets, tuple(config.scales),
-           config.prior_warmup, config.hold_depth_contrast)
+           config.prior_warmup, config.hold_depth_contrast, config.line_sides)
     if key not in _objectives:
         _objectives[key] = PLNetPriors(
             PriorWeights(cos=cos, pc=config.w_pc, lc=config.w_lc),
@@ -84,6 +85,7 @@ def objective(config):
             scales=tuple(config.scales),
             warmup_steps=config.prior_warmup,
             hold_depth_contrast=config.hold_depth_contrast,
+            line_sides=config.line_sides,
         )
     return _objectives[key]
 

@@ -30,6 +30,7 @@ _EXPORTS: dict[str, str] = {
     "sample_point_sets": "plnet_plugin.sampling",
     "instance_index": "plnet_plugin.sampling",
     "allocate_sets": "plnet_plugin.sampling",
+    "split_line_sides": "plnet_plugin.line_sides",
     # losses
     "planar_smoothness": "plnet_plugin.losses.smoothness",
     "PlanarSmoothness": "plnet_plugin.losses.smoothness",

@@ -32,6 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from plnet_plugin.geometry import backproject, pixel_rays
+from plnet_plugin.line_sides import LINE_SIDES, split_line_sides
 from plnet_plugin.losses.line import line_consistency
 from plnet_plugin.losses.plane import plane_consistency
 from plnet_plugin.losses.smoothness import planar_smoothness
@@ -167,6 +168,10 @@ class PLNetPriors(nn.Module):
             the reference code).
         hold_depth_contrast: L_pc and L_lc cannot squeeze the image's depth contrast
             (:func:`~plnet_plugin.losses.point_sets.hold_depth_contrast`; False, the paper's).
+        line_sides: where L_lc's 3-point sets are drawn: ``"both"`` (the paper's), anywhere in a
+            line's support, across both sides of the image line; ``"split"``, on one side at a
+            time (:func:`~plnet_plugin.line_sides.split_line_sides`), so that a set lies on one
+            surface at an occlusion or a crease.
         extract_labels: when the batch has no label maps, compute them from ``batch["image"]``
             with :class:`~plnet_plugin.priors.sampler.PriorMaskSampler` (superpixels and LSD
             lines, on the CPU, ~0.1-0.5 s per image). False (default): missing labels are an error.
@@ -226,8 +231,11 @@ class PLNetPriors(nn.Module):
         warmup_steps: int = 0,
         seed: int = 0,
         hold_depth_contrast: bool = False,
+        line_sides: str = "both",
     ) -> None:
         super().__init__()
+        if line_sides not in LINE_SIDES:
+            raise ValueError(f"line_sides must be one of {LINE_SIDES}, got {line_sides!r}")
         if not isinstance(weights, PriorWeights):
             raise ValueError(f"weights must be a PriorWeights, got {type(weights).__name__}")
         if int(num_plane_sets) < 1 or int(num_line_sets) < 1:
@@ -243,6 +251,7 @@ class PLNetPriors(nn.Module):
         self.scales = scales
         self.normalize = normalize
         self.hold_depth_contrast = bool(hold_depth_contrast)
+        self.line_sides = line_sides
         self.extract_labels = extract_labels
         self.warmup_steps = int(warmup_steps)
         self.seed = int(seed)
@@ -318,8 +327,14 @@ class PLNetPriors(nn.Module):
         a map given as None is skipped), drawn with :func:`~plnet_plugin.sampling.sample_keysets`
         on the labels' device from ``generator`` (None: the module's own, :meth:`generator`).
         ``plane_index`` / ``line_index`` are optional :func:`~plnet_plugin.sampling.instance_index`
-        results computed ahead.
+        results computed ahead. With ``line_sides="split"`` the line sets are drawn on
+        :func:`~plnet_plugin.line_sides.split_line_sides` of ``line_labels``, so a ``line_index``
+        of the unsplit maps is refused.
         """
+        if self.line_sides == "split" and line_labels is not None:
+            if line_index is not None:
+                raise ValueError("line_sides='split' draws on the split line labels: pass line_labels without line_index")
+            line_labels = split_line_sides(line_labels)
         if generator is None:
             device = next((maps.device for maps in (plane_labels, line_labels) if maps is not None), "cpu")
             generator = self.generator(device)

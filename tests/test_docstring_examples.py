@@ -10,6 +10,7 @@ MODULES = [
     "plnet_plugin.geometry",
     "plnet_plugin.head",
     "plnet_plugin.sampling",
+    "plnet_plugin.line_sides",
     "plnet_plugin.losses.plane",
     "plnet_plugin.losses.line",
     "plnet_plugin.losses.smoothness",

@@ -147,6 +147,12 @@ def test_warmup_follows_the_trainers_step():
     torch.testing.assert_close(terms[0]["loss/cos"], terms[4]["loss/cos"], rtol=0, atol=0)
 
 
+def test_line_sides_reach_the_attached_priors():
+    paper = md2.attach(make_trainer(), dataset=(PlaneSamples(), PlaneSamples(2)), frame_step=1)
+    sided = md2.attach(make_trainer(), dataset=(PlaneSamples(), PlaneSamples(2)), frame_step=1, line_sides="split")
+    assert (paper.priors.line_sides, sided.priors.line_sides) == ("both", "split")
+
+
 def test_plnet_train_runs_the_trainers_own_loop_and_updates_the_heads():
     trainer = make_trainer()
     attachment = md2.attach(trainer, dataset=(PlaneSamples(), PlaneSamples(2)), frame_step=1)

@@ -84,12 +84,23 @@ def test_a_lightning_resume_with_other_prior_settings_is_refused_naming_both_val
     assert loaded.plnet_priors.warmup_steps == 5
 
 
+def test_a_checkpoint_that_stores_no_line_sides_resumes_only_as_both_sides():
+    from plnet_plugin.adapters.sc_depth.system import check_resumed_settings
+
+    stored = {"warmup": 0}
+    check_resumed_settings(stored, {"warmup": 0, "line_sides": "both"}, "SC_Depth")
+    with pytest.raises(ValueError, match=r"line_sides: checkpoint 'both' vs this run 'split'"):
+        check_resumed_settings(stored, {"warmup": 0, "line_sides": "split"}, "SC_Depth")
+
+
 def test_a_priors_system_pickles_for_ddp_spawn_and_a_plnet_one_names_ddp():
     torch.manual_seed(0)
     system = scd.with_priors(systems.SC_Depth, seed=7, warmup=3)(opts())
     copy = pickle.loads(pickle.dumps(system))
     assert type(copy).__name__ == "SC_DepthWithPriors" and isinstance(copy, systems.SC_Depth)
     assert copy.plnet_priors.warmup_steps == 3
+    sided = pickle.loads(pickle.dumps(scd.with_priors(systems.SC_Depth, line_sides="split")(opts())))
+    assert sided.plnet_priors.line_sides == "split"
     state, again = system.state_dict(), copy.state_dict()
     assert state.keys() == again.keys() and all(torch.equal(state[k], again[k]) for k in state)
     planar = scd.with_priors(systems.SC_Depth, method="plnet")(opts())

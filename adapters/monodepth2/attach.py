@@ -148,6 +148,7 @@ def attach(
     feature_modules: Mapping[int, str] | None = None,
     in_channels: Mapping[int, int] | None = None,
     seed: int = 0,
+    line_sides: str = "both",
 ) -> Attachment:
     """Put PLNet (or only this package's data) into a Monodepth2 ``Trainer`` instance.
 
@@ -175,6 +176,8 @@ def attach(
             (``trainer.step``; see :func:`~plnet_plugin.objective.consistency_warmup`); 0, the
             paper's, applies them fully from the start.
         seed: seeds the loaders' shuffling, the augmentation and the point sets.
+        line_sides: where L_lc's sets are drawn: ``"both"`` (the paper's) or ``"split"``, one side
+            of each line at a time (:class:`PLNetPriors`).
 
     Returns:
         The :class:`Attachment`, also stored as ``trainer.plnet``.
@@ -196,7 +199,7 @@ def attach(
     priors = None
     if method == "plnet":
         priors = PLNetPriors(weights, num_plane_sets, num_line_sets, tuple(opt.scales), extract_labels=extract_labels,
-                             warmup_steps=warmup_steps)
+                             warmup_steps=warmup_steps, line_sides=line_sides)
     train_inputs = val_inputs = None
     if dataset is not None:
         if isinstance(dataset, str):

@@ -80,12 +80,17 @@ def _rebuild(cls: type, options: dict):
     return system.__new__(system)
 
 
+#: settings a stored checkpoint may lack, with the value of the run that wrote it
+STORED_SETTING_DEFAULTS = {"line_sides": "both"}
+
+
 def check_resumed_settings(stored: Mapping | None, settings: Mapping, name: str) -> None:
     """Raise ValueError when a Lightning run resumed from a checkpoint (``Trainer.fit(ckpt_path=...)``)
     was built with other :func:`with_priors` settings than the run that wrote it, naming each
     setting and both values (a checkpoint without stored settings is not checked)."""
     if stored is None:
         return
+    stored = {**STORED_SETTING_DEFAULTS, **stored}
     diff = {k: (stored.get(k), v) for k, v in settings.items() if stored.get(k) != v}
     if diff:
         raise ValueError(
@@ -111,6 +116,7 @@ def with_priors(
     modulation: bool = True,
     feature_module: str = FEATURE_MODULE,
     in_channels: int = FEATURE_CHANNELS,
+    line_sides: str = "both",
 ) -> type:
     """A subclass of an sc_depth_pl system (``SC_Depth``, ``SC_DepthV2``, ``SC_DepthV3``) with PLNet's priors.
 
@@ -138,6 +144,8 @@ def with_priors(
         seed: seed of the point sets' private generator; its state is saved in and restored from
             the Lightning checkpoint.
         num_plane_sets, num_line_sets: N_p = 512, N_l = 128.
+        line_sides: where L_lc's sets are drawn: ``"both"`` (the paper's) or ``"split"``, one side
+            of each line at a time (:class:`~plnet_plugin.objective.PLNetPriors`).
         intrinsics: K (3, 3) at the training resolution for ``method="plnet"`` validation batches
             that carry none (sc_depth_pl's own depth-mode ``ValidationSet``); the adapter's
             :class:`DataModule` puts K in every batch.
@@ -156,7 +164,8 @@ def with_priors(
     """
     options = {"method": method, "weights": weights, "warmup": warmup, "mean": mean, "std": std, "seed": seed,
                "num_plane_sets": num_plane_sets, "num_line_sets": num_line_sets, "intrinsics": intrinsics,
-               "modulation": modulation, "feature_module": feature_module, "in_channels": in_channels}
+               "modulation": modulation, "feature_module": feature_module, "in_channels": in_channels,
+               "line_sides": line_sides}
     if not isinstance(cls, type):
         raise ValueError(f"cls must be a LightningModule class, got {type(cls).__name__}")
     if method not in PRIOR_METHODS:
@@ -172,7 +181,7 @@ def with_priors(
     settings = {"method": method, "weights": dataclasses.asdict(weights), "warmup": int(warmup),
                 "mean": mean_view.flatten().tolist(), "std": std_view.flatten().tolist(), "seed": seed,
                 "num_plane_sets": num_plane_sets, "num_line_sets": num_line_sets, "modulation": modulation,
-                "feature_module": feature_module, "in_channels": in_channels}
+                "feature_module": feature_module, "in_channels": in_channels, "line_sides": line_sides}
 
     class WithPriors(cls):
         def __init__(self, *args, **kwargs):
@@ -181,7 +190,8 @@ def with_priors(
             if not isinstance(getattr(self, "depth_net", None), nn.Module):
                 raise ValueError(f"{cls.__name__} has no depth_net module after __init__")
             self.plnet_priors = PLNetPriors(
-                weights, num_plane_sets, num_line_sets, extract_labels=True, warmup_steps=int(warmup), seed=seed
+                weights, num_plane_sets, num_line_sets, extract_labels=True, warmup_steps=int(warmup), seed=seed,
+                line_sides=line_sides,
             )
             freeze_unused_disparity_convs(self.depth_net, planar)
             if planar:

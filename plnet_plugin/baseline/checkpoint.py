@@ -43,7 +43,7 @@ ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frame
 #: its own motion
 STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None, "planar_param": "coefficients",
                    "init_pose": None, "motion_from": None, "hold_depth_contrast": False,
-                   "keep_depth_spread": False, "spread_reference": "own"}
+                   "keep_depth_spread": False, "spread_reference": "own", "line_sides": "both"}
 
 
 def stored_config(values: dict[str, Any]) -> dict[str, Any]:

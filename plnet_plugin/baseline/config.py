@@ -27,6 +27,7 @@ from typing import Any
 from plnet_plugin.data.registry import TRAINING_READERS
 from plnet_plugin.validation import is_number
 from plnet_plugin.head import PARAMETERISATIONS as PLANAR_PARAMS
+from plnet_plugin.line_sides import LINE_SIDES
 
 METHODS = ("baseline", "plnet")
 #: training dataset names (:data:`plnet_plugin.data.registry.TRAINING_READERS`)
@@ -140,6 +141,9 @@ class TrainConfig:
     spread_reference: str = _opt("own", "what keep_depth_spread keeps: own, the predicted log depth's spread; "
                                         "motion, its least-squares slope against the log depth of the frozen "
                                         "--motion-from run (the start of a fine-tuning)", ("own", "motion"))
+    line_sides: str = _opt("both", "where L_lc draws its 3-point sets: both, anywhere in a line's support, across "
+                                   "both sides of the image line (the paper); split, on one side at a time, so "
+                                   "that a set lies on one surface at an occlusion or a crease", LINE_SIDES)
     num_plane_sets: int = _opt(512, "N_p, 4-point sets per image for L_pc")
     num_line_sets: int = _opt(128, "N_l, 3-point sets per image for L_lc")
     prior_cache: bool = _opt(True, "read the prior label maps cached by plnet priors (missing ones are computed, "
