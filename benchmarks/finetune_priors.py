@@ -75,12 +75,14 @@ def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path
     ``planar_param`` the planar arm takes), started from the depth weights ``start`` and, with
     ``pose`` ``"start"``, from the pose network beside them (``pose.pt``); with ``motion``
     ``"start"`` the warp takes the frozen start's motion (``motion_from``); ``w_lc`` (None: the
-    row's 0.5) is L_lc's weight in the arms with priors."""
+    row's 0.5) is L_lc's weight in the arms with priors; ``tune.line_sides`` reaches the arms with
+    L_lc."""
     overrides = {**ROWS[ARMS[arm]], "init": str(start)}
     consistency = bool(overrides["w_pc"] or overrides["w_lc"])
     line_weight = w_lc is not None and bool(overrides["w_lc"])
     if line_weight:
         overrides["w_lc"] = w_lc
+    split = tune.line_sides != "both" and bool(overrides["w_lc"])
     if pose == "start":
         overrides["init_pose"] = str(start.parent / "pose.pt")
     if motion == "start":
@@ -91,7 +93,7 @@ def arm_config(arm: str, seed: int, tune: AblationBudget, data: Path, work: Path
     folder = (RUN_FOLDERS[pose] + ("" if tune.pose_refine is None else f"_pose_refine{tune.pose_refine}")
               + ("_motion_start" if motion == "start" else "")
               + ("_keep_spread" if kept else "") + (f"_{spread_reference}" if kept and spread_reference != "own" else "")
-              + (f"_wlc{w_lc:g}" if line_weight else ""))
+              + (f"_wlc{w_lc:g}" if line_weight else "") + (f"_sides-{tune.line_sides}" if split else ""))
     return train_config(overrides, seed, tune, data, work / folder / f"{arm}_seed{seed}", progress,
                         prior_warmup=prior_warmup)
 
@@ -127,6 +129,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--w-lc", type=positive_float, default=None, metavar="W",
                         help="L_lc's weight in the arms with priors (default: the row's, 0.5); runs in that folder "
                              "with _wlcW")
+    parser.add_argument("--line-sides", choices=("both", "split"), default="both",
+                        help="where the arms with L_lc draw its sets: anywhere in a line's support (default, the "
+                             "paper) or on one side of the line at a time (TrainConfig.line_sides; runs in that "
+                             "folder with _sides-split)")
     parser.add_argument("--train-only", action="store_true",
                         help="train the start and the listed runs, evaluate nothing and write no results (to split "
                              "the runs over processes that share --work; a last call without it evaluates them)")
@@ -140,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
                                  args.work / "runs" / run_folder_name("b", args.start_seed, budget), args.progress),
                       keep_pose=args.pose == "start" or args.motion == "start")
     tune = dataclasses.replace(budget, steps=args.steps, seeds=tuple(args.seeds), planar_param="disparity",
-                               pose_refine=args.pose_refine, keep_depth_spread=args.keep_depth_spread)
+                               pose_refine=args.pose_refine, keep_depth_spread=args.keep_depth_spread,
+                               line_sides=args.line_sides)
     configs = {(arm, seed): arm_config(arm, seed, tune, data, args.work, start, args.prior_warmup, args.progress,
                                        args.pose, args.motion, args.spread_reference, args.w_lc)
                for seed in args.seeds for arm in args.arms}
@@ -157,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
                            "init": "WORK/runs/b_seed%d/model.pt" % args.start_seed, "pose": args.pose,
                            "pose_refine": args.pose_refine, "motion": args.motion,
                            "keep_depth_spread": args.keep_depth_spread, "spread_reference": args.spread_reference,
-                           "w_lc": args.w_lc}}
+                           "w_lc": args.w_lc, "line_sides": args.line_sides}}
     report["budget"] = dataclasses.asdict(tune)
     report["machine"] = machine()
     for (arm, seed), config in configs.items():
@@ -181,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
                       "spread_reference motion)")
     if args.w_lc is not None:
         pose += f"; L_lc's weight {args.w_lc:g}"
+    if args.line_sides != "both":
+        pose += "; L_lc's sets on one side of each line (line_sides split)"
     priors = f"ramped in over {args.prior_warmup} steps" if args.prior_warmup else "at full weight from the first step"
     text = [f"# Fine-tuning a trained (b) network with the priors\n\nCommand: `{report['command']}`\n",
             f"Start: row (b), seed {args.start_seed}, {args.start_steps} steps; every arm continues {args.steps} steps "

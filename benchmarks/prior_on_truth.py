@@ -12,7 +12,10 @@ true depth and for each run's prediction (its ``model.pt``), on two kinds of lab
 
 Each term is also split by where its sets fall: a set *straddles* when its points do not all lie
 on one rendered plane (a superpixel across a plane boundary, a line support across an edge). The
-same sets (one draw, ``--seed``) serve every depth map. Prints a table and writes JSON.
+same sets (one draw, ``--seed``) serve every depth map. ``--line-sides split`` draws L_lc's sets
+on :func:`~plnet_plugin.line_sides.split_line_sides` of both kinds of line label, one side of
+each line at a time, as ``TrainConfig.line_sides="split"`` trains them. Prints a table and writes
+JSON.
 
     python benchmarks/prior_on_truth.py WORK/runs/b_seed0 WORK/runs/l_seed0 --data WORK/data
 """
@@ -26,6 +29,7 @@ import torch
 
 from diagnose_planar_head import add_pseudo_labels, predict, split_batch, write_report
 from plnet_plugin.geometry import backproject, pixel_rays
+from plnet_plugin.line_sides import LINE_SIDES, split_line_sides
 from plnet_plugin.losses.line import triangle_area2
 from plnet_plugin.losses.plane import tetrahedron_volume6
 from plnet_plugin.losses.point_sets import gather_sets, normalize_by_mean_depth
@@ -64,6 +68,8 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=128)
     parser.add_argument("--every", type=int, default=24, help="use every N-th frame (default: 24)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--line-sides", choices=LINE_SIDES, default="both",
+                        help="draw L_lc's sets anywhere in a line's support (default) or on one side at a time")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/prior_on_truth.json"))
     args = parser.parse_args()
     batch = split_batch(args.data, args.split, args.height, args.width, args.every,
@@ -73,7 +79,8 @@ def main() -> None:
     draws = {}
     for term, (_, set_size, num_sets, pseudo_key, exact_key) in TERMS.items():
         for kind, key in (("pseudo", pseudo_key), ("exact", exact_key)):
-            idx, valid = sample_point_sets(batch[key], num_sets, set_size, generator=generator)
+            labels = split_line_sides(batch[key]) if term == "L_lc" and args.line_sides == "split" else batch[key]
+            idx, valid = sample_point_sets(labels, num_sets, set_size, generator=generator)
             draws[term, kind] = (idx, valid, straddles(batch["plane_gt"], idx))
     rays = pixel_rays(batch["K"], args.height, args.width)
     depths = {"truth": batch["depth_gt"].clamp_min(0.01)}
@@ -95,7 +102,8 @@ def main() -> None:
         print(f"{r['depth']:>24} {r['term']:>4} {r['labels']:>6} {r['value']:>8.5f} {ratio:>6} {r['one_plane']:>9.5f} "
               f"{r['straddling']:>10.5f} {r['straddling_sets']:>15.3f} {r['straddling_share_of_value']:>15.2f}")
     write_report(args.out, rows, batch, args, "prior_on_truth.py",
-                 f" --data {args.data} --split {args.split} --every {args.every} --seed {args.seed}", split=args.split)
+                 f" --data {args.data} --split {args.split} --every {args.every} --seed {args.seed}"
+                 + (f" --line-sides {args.line_sides}" if args.line_sides != "both" else ""), split=args.split)
 
 
 if __name__ == "__main__":

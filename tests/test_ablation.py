@@ -242,6 +242,15 @@ def test_variants_keep_run_folders_of_their_own_so_one_work_holds_them_all(tmp_p
                   ablation.row_config(row, 0, held, tmp_path, tmp_path / row, progress=False).hold_depth_contrast)
             for row in ("b", "d", "f", "l")} == {"b": ("b_seed0", False), "d": ("d_seed0_hold-contrast", True),
                                                  "f": ("f_seed0", False), "l": ("l_seed0_hold-contrast", True)}
+    sided = AblationBudget(steps=7, line_sides="split")
+    assert {row: (ablation.run_folder_name(row, 0, sided),
+                  ablation.row_config(row, 0, sided, tmp_path, tmp_path / row, progress=False).line_sides)
+            for row in ("b", "c", "d", "j", "l")} == {
+        "b": ("b_seed0", "both"), "c": ("c_seed0", "both"), "d": ("d_seed0_sides-split", "split"),
+        "j": ("j_seed0_sides-split", "split"), "l": ("l_seed0_sides-split", "split")}
+    assert ablation.row_config("l", 0, paper, tmp_path, tmp_path / "p", progress=False).line_sides == "both"
+    with pytest.raises(ValueError, match="line_sides"):
+        AblationBudget(line_sides="left")
     decayed = AblationBudget(steps=7, lr_decay_epochs=[4])
     assert {row: (ablation.run_folder_name(row, 2, decayed),
                   ablation.row_config(row, 2, decayed, tmp_path, tmp_path / row, progress=False).lr_decay_epochs)
@@ -314,6 +323,14 @@ def test_finetune_arms_start_from_the_start_weights_with_their_rows(tmp_path):
     assert (lines["e"].w_smooth, lines["f"].w_smooth) == (0.0, 0.2) and lines["f"].w_pc == lines["f"].w_lc == 0
     assert not (lines["e"].keep_depth_spread or lines["f"].keep_depth_spread)   # no L_pc / L_lc to project
     assert lines["f"].out == str(tmp_path / "finetune_start_pose_motion_start" / "f_seed2")
+    split = dataclasses.replace(kept, line_sides="split")
+    sides = {arm: module.arm_config(arm, 2, split, tmp_path, tmp_path, start, 0, False, motion="start",
+                                    spread_reference="motion") for arm in module.ARMS}
+    assert sides["d"].line_sides == sides["planar"].line_sides == "split" and sides["d"].w_lc == 0.5
+    assert sides["d"].out == str(tmp_path / "finetune_start_pose_motion_start_keep_spread_motion_sides-split" / "d_seed2")
+    assert sides["control"].line_sides == "both" and sides["control"].out == kept_configs["control"].out
+    assert sides["f"].line_sides == "both" and sides["f"].out == lines["f"].out   # no L_lc: the same run
+    assert all(c.line_sides == "both" for c in kept_configs.values())   # the recorded commands: the paper's
 
 
 def test_table_means_spread_and_relative_change():

@@ -21,6 +21,7 @@ from plnet_plugin.baseline.config import add_config_arguments
 from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.budget_cli import add_budget_arguments, budget_arguments
 from plnet_plugin.experiments.rows import DEFAULT_ROWS, PROTOCOLS, ROWS, ablation_table
+from plnet_plugin.line_sides import LINE_SIDES
 
 #: the TrainConfig fields of the pose-network path that every run of the ablation shares, as
 #: ``plnet train``'s flags (not given: the synthetic preset)
@@ -57,6 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="L_pc's and L_lc's weight gradient may not lower the predicted depth's spread in the rows "
                              "that have them (TrainConfig.keep_depth_spread; default off: the paper); such runs keep "
                              "folders of their own in WORK")
+    parser.add_argument("--line-sides", choices=list(LINE_SIDES), default=defaults.line_sides,
+                        help="where the rows with L_lc draw its sets: both, anywhere in a line's support (the paper), "
+                             "or split, on one side of each line at a time (TrainConfig.line_sides); such runs keep "
+                             "folders of their own in WORK")
     parser.add_argument("--lr-decay-epochs", type=int_at_least(1), nargs="+", default=list(defaults.lr_decay_epochs),
                         help="multiply the learning rate by 0.1 after each of these epochs in every run (default: "
                              "constant; the paper decays after 15 of 20 epochs); such runs keep folders of their own "
@@ -81,7 +86,8 @@ def main(args: argparse.Namespace) -> int:
                             device=args.device, prior_warmup=args.prior_warmup, plugins=tuple(args.plugins),
                             motion_row=args.motion_row, prior_scale=args.prior_scale,
                             hold_depth_contrast=args.hold_depth_contrast,
-                            keep_depth_spread=args.keep_depth_spread, lr_decay_epochs=tuple(args.lr_decay_epochs),
+                            keep_depth_spread=args.keep_depth_spread, line_sides=args.line_sides,
+                            lr_decay_epochs=tuple(args.lr_decay_epochs),
                             **{name: getattr(args, name, None) for name in POSE_PATH})
     report = run_ablation(budget, args.out, args.work, tuple(args.rows), args.progress,
                           recorded_command(getattr(args, "command_line", ""), WORK=args.work, OUT=args.out),

@@ -59,6 +59,7 @@ def run_folder_name(row: str, seed: int, budget: AblationBudget) -> str:
     - ``_priors-xS`` for ``prior_scale=S``, on the rows with priors;
     - ``_hold-contrast`` for ``hold_depth_contrast`` and ``_keep-spread`` for
       ``keep_depth_spread``, on the rows with L_pc or L_lc;
+    - ``_sides-split`` for ``line_sides="split"``, on the rows with L_lc;
     - ``_lr-decayE`` for ``lr_decay_epochs=(E,)`` (``E1-E2`` for several), on every row;
     - ``_motion_R`` for ``motion_row=R``, on every row.
 
@@ -82,6 +83,8 @@ def run_folder_name(row: str, seed: int, budget: AblationBudget) -> str:
         tags.append("hold-contrast")
     if budget.keep_depth_spread and (ROWS[row]["w_pc"] or ROWS[row]["w_lc"]):
         tags.append("keep-spread")
+    if budget.line_sides != default.line_sides and ROWS[row]["w_lc"]:
+        tags.append(f"sides-{budget.line_sides}")
     if budget.lr_decay_epochs:
         tags.append("lr-decay" + "-".join(str(e) for e in budget.lr_decay_epochs))
     if budget.motion_row is not None:

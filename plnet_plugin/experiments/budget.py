@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from plnet_plugin.baseline.config import PLANAR_PARAMS, TrainConfig
 from plnet_plugin.data.synthetic.trajectory import CAMERA_MOTIONS
+from plnet_plugin.line_sides import LINE_SIDES
 
 
 def training_values(budget) -> dict:
@@ -116,6 +117,8 @@ class AblationBudget:
             those terms cannot squeeze the depth contrast (default off: the paper).
         keep_depth_spread: ``TrainConfig.keep_depth_spread`` of the rows with L_pc or L_lc: their
             weight gradient may not lower the depth's spread (default off: the paper).
+        line_sides: ``TrainConfig.line_sides`` of the rows with L_lc: ``"both"`` (the paper) or
+            ``"split"`` (its sets on one side of each line, :func:`~plnet_plugin.line_sides.split_line_sides`).
         lr_decay_epochs: ``TrainConfig.lr_decay_epochs`` of every run: the learning rate times 0.1
             after each of these epochs (default none: a constant rate; the paper decays once, after
             epoch 15 of 20).
@@ -154,9 +157,12 @@ class AblationBudget:
     hold_depth_contrast: bool = False
     keep_depth_spread: bool = False
     lr_decay_epochs: tuple[int, ...] = ()
+    line_sides: str = "both"
 
     def __post_init__(self) -> None:
         self.lr_decay_epochs = tuple(int(e) for e in self.lr_decay_epochs)
+        if self.line_sides not in LINE_SIDES:
+            raise ValueError(f"line_sides must be one of {LINE_SIDES}, got {self.line_sides!r}")
         check_budget(self)
         if not self.prior_scale > 0:
             raise ValueError(f"prior_scale must be > 0 (rows without priors are rows b and e), got {self.prior_scale!r}")

@@ -94,7 +94,7 @@ def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, prog
     """The resolved TrainConfig of one run: ``method``'s preset, the budget, then ``overrides``;
     then, from the budget, ``planar_param``, ``planar_bounds`` and ``planar_init_depth`` when the
     head is the planar head (the last two only for a head of coefficients), ``disparity_range`` as the depth range of the sigmoid disparity head
-    or of the bounded planar head (a ``"disparity"`` planar head is always bounded), and ``prior_warmup``, ``hold_depth_contrast`` and ``keep_depth_spread`` when the run has L_pc or L_lc. ``plugins`` are registered
+    or of the bounded planar head (a ``"disparity"`` planar head is always bounded), and ``prior_warmup``, ``hold_depth_contrast`` and ``keep_depth_spread`` when the run has L_pc or L_lc, ``line_sides`` when it has L_lc. ``plugins`` are registered
     in the run."""
     from plnet_plugin.baseline.config import TrainConfig
     from plnet_plugin.experiments.budget import training_values
@@ -115,7 +115,8 @@ def train_config(overrides: dict, seed: int, budget, data: Path, out: Path, prog
     consistency = bool(config.w_pc or config.w_lc)
     return dataclasses.replace(config, prior_warmup=prior_warmup if consistency else 0,
                                hold_depth_contrast=consistency and getattr(budget, "hold_depth_contrast", False),
-                               keep_depth_spread=consistency and getattr(budget, "keep_depth_spread", False)).resolve()
+                               keep_depth_spread=consistency and getattr(budget, "keep_depth_spread", False),
+                               line_sides=getattr(budget, "line_sides", "both") if config.w_lc else "both").resolve()
 
 
 def run_identity(config) -> dict:
