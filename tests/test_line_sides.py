@@ -89,3 +89,12 @@ def test_the_objective_draws_on_split_labels_and_the_trainer_config_passes_it_on
         PLNetPriors(line_sides="left")
     assert objective(TrainConfig(line_sides="split").resolve()).line_sides == "split"
     assert objective(TrainConfig().resolve()).line_sides == "both"
+
+
+def test_a_run_stored_without_line_sides_reads_back_as_both_sides():
+    from plnet_plugin.baseline.checkpoint import stored_config
+    from plnet_plugin.baseline.config import TrainConfig
+
+    stored = {k: v for k, v in TrainConfig().resolve().to_dict().items() if k != "line_sides"}
+    assert stored_config(stored)["line_sides"] == "both"
+    assert stored_config({**stored, "line_sides": "split"})["line_sides"] == "split"

@@ -39,8 +39,8 @@ ARCHITECTURE_FIELDS = ("num_layers", "scales", "head", "height", "width", "frame
 #: fields a stored config may lack, with the value that rebuilds the run that stored it: a run
 #: whose config has no ``planar_bounds``, ``planar_init_depth`` or ``planar_param`` trained an
 #: unbounded planar head of coefficients from PyTorch's random initialisation, one without
-#: ``init_pose`` took no pose weights of their own, and one without ``motion_from`` warped with
-#: its own motion
+#: ``init_pose`` took no pose weights of their own, one without ``motion_from`` warped with
+#: its own motion, and one without ``line_sides`` drew L_lc's sets across both sides of a line
 STORED_DEFAULTS = {"planar_bounds": False, "planar_init_depth": None, "planar_param": "coefficients",
                    "init_pose": None, "motion_from": None, "hold_depth_contrast": False,
                    "keep_depth_spread": False, "spread_reference": "own", "line_sides": "both"}
