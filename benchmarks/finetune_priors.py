@@ -53,6 +53,7 @@ from plnet_plugin.experiments.budget import AblationBudget
 from plnet_plugin.experiments.rows import PROTOCOLS, ROWS, ablation_table, relative_change, result_rows
 from plnet_plugin.experiments.runs import (evaluate_checkpoint, machine, prepare_data, recorded_command,
                                            train_config, train_run)
+from plnet_plugin.line_sides import LINE_SIDES
 
 #: arm -> the Table 3 row it continues as; ``e`` and ``f`` split the planar arm's cost into its
 #: head (L_pe alone) and L_cos
@@ -129,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--w-lc", type=positive_float, default=None, metavar="W",
                         help="L_lc's weight in the arms with priors (default: the row's, 0.5); runs in that folder "
                              "with _wlcW")
-    parser.add_argument("--line-sides", choices=("both", "split"), default="both",
+    parser.add_argument("--line-sides", choices=LINE_SIDES, default="both",
                         help="where the arms with L_lc draw its sets: anywhere in a line's support (default, the "
                              "paper) or on one side of the line at a time (TrainConfig.line_sides; runs in that "
                              "folder with _sides-split)")

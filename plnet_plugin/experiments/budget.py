@@ -40,7 +40,7 @@ def check_budget(budget) -> None:
     planar head's start, the depth range and the warm-up.
 
     Raises:
-        ValueError: a count below 1, no seeds, an unknown camera motion, a learning rate that is
+        ValueError: a count below 1, no seeds, an unknown camera motion or line sampling, a learning rate that is
             not positive, a disparity range that is not 0 < min < max, or a training setting
             ``TrainConfig`` refuses (naming the field).
     """
@@ -55,6 +55,8 @@ def check_budget(budget) -> None:
         raise ValueError(f"camera must be one of {tuple(CAMERA_MOTIONS)}, got {budget.camera!r}")
     if getattr(budget, "planar_param", "coefficients") not in PLANAR_PARAMS:
         raise ValueError(f"planar_param must be one of {PLANAR_PARAMS}, got {budget.planar_param!r}")
+    if getattr(budget, "line_sides", "both") not in LINE_SIDES:
+        raise ValueError(f"line_sides must be one of {LINE_SIDES}, got {budget.line_sides!r}")
     if not budget.lr > 0:
         raise ValueError(f"lr must be > 0, got {budget.lr!r}")
     low, high = (float(v) for v in budget.disparity_range)
@@ -161,8 +163,6 @@ class AblationBudget:
 
     def __post_init__(self) -> None:
         self.lr_decay_epochs = tuple(int(e) for e in self.lr_decay_epochs)
-        if self.line_sides not in LINE_SIDES:
-            raise ValueError(f"line_sides must be one of {LINE_SIDES}, got {self.line_sides!r}")
         check_budget(self)
         if not self.prior_scale > 0:
             raise ValueError(f"prior_scale must be > 0 (rows without priors are rows b and e), got {self.prior_scale!r}")
