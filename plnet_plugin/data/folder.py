@@ -15,13 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from plnet_plugin.data.options import ClipOptions
-from plnet_plugin.data.sequence import (
-    RGB_EXTENSIONS,
-    FrameSequenceDataset,
-    SceneFrames,
-    read_intrinsics,
-    select_scenes,
-)
+from plnet_plugin.data.scene_frames import RGB_EXTENSIONS, SceneFrames, read_intrinsics, select_scenes
+from plnet_plugin.data.sequence import FrameSequenceDataset
 
 __all__ = ["FolderVideo"]
 

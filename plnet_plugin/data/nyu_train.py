@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from plnet_plugin.data.options import ClipOptions
-from plnet_plugin.data.sequence import FrameSequenceDataset, SceneFrames, frame_number, select_scenes
+from plnet_plugin.data.scene_frames import SceneFrames, frame_number, select_scenes
+from plnet_plugin.data.sequence import FrameSequenceDataset
 
 __all__ = ["NYU_BORDER", "NYU_INTRINSICS", "NYU_SIZE", "NYUDepthV2Train", "read_split_file"]
 

@@ -104,13 +104,13 @@ def intrinsics_argument(values: list[str]) -> tuple[np.ndarray, tuple[int, int] 
     """Read ``--intrinsics``: ``fx fy cx cy`` in pixels of the input image, or one intrinsics file.
 
     Returns:
-        ``(K, size)`` as :func:`~plnet_plugin.data.sequence.read_intrinsics`: K (3, 3) and the
+        ``(K, size)`` as :func:`~plnet_plugin.data.scene_frames.read_intrinsics`: K (3, 3) and the
         (height, width) it refers to, or None when it is in pixels of each input image.
 
     Raises:
         ValueError: naming ``--intrinsics`` and what it got.
     """
-    from plnet_plugin.data.sequence import read_intrinsics
+    from plnet_plugin.data.scene_frames import read_intrinsics
 
     if len(values) == 1:
         if not Path(values[0]).is_file():
