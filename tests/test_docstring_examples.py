@@ -32,6 +32,7 @@ MODULES = [
     "plnet_plugin.images",
     "plnet_plugin.data.options",
     "plnet_plugin.data.scene_frames",
+    "plnet_plugin.data.synthetic.surfaces",
     "plnet_plugin.data.registry",
     "plnet_plugin.objective",
     "plnet_plugin.experiments.runs",

@@ -36,15 +36,8 @@ from .primitives import (
     screen_rectangles,
     sphere_entry,
 )
-from .scene import (
-    SceneConfig,
-    SceneLayout,
-    decoration_hulls,
-    object_hulls,
-    sample_layout,
-    surface_tables,
-    world_segments,
-)
+from .scene import SceneConfig, SceneLayout, sample_layout
+from .surfaces import decoration_hulls, object_hulls, surface_tables, world_segments
 
 #: NYU Depth V2 Kinect colour intrinsics at 640 x 480 (fx, fy, cx, cy)
 NYU_INTRINSICS = (518.8579, 519.4696, 325.5824, 253.7362)
